@@ -1,0 +1,87 @@
+"""`ogvla-studio`: the command line. Each subcommand parses its arguments and calls the stages."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    import numpy as np
+    import trimesh
+    from PIL import Image
+
+    from ogvla_model.cloud import fuse
+    from ogvla_model.ortho import canonical_views
+    from ogvla_model.render import render_views
+    from ogvla_model.session import Session
+
+    session = Session(args.session)
+    obs = session.observation(args.frame)
+    cloud = fuse(obs.frames, session.workspace, frame_index=args.frame)
+    views = render_views(cloud, canonical_views(session.workspace, resolution=args.resolution), args.splat_radius)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    trimesh.PointCloud(cloud.points, colors=np.concatenate([cloud.colors, np.full((len(cloud), 1), 255, np.uint8)], 1)).export(out / "cloud.ply")
+    for name, rgb in zip(views.names, views.rgb):
+        Image.fromarray(rgb).save(out / f"{name}.png")
+    coverage = " ".join(f"{k}={v:.0%}" for k, v in views.coverage.items())
+    print(f"{session.name} frame {args.frame}: {len(cloud)} points kept; coverage {coverage}; wrote {out}/cloud.ply and {len(views.names)} views")
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from ogvla_model import benchmarks
+
+    result = getattr(benchmarks, f"bench_{args.what}")(repeats=args.repeats)
+    print(json.dumps(result, indent=2))
+    return 0
+
+
+def _cmd_synth(args: argparse.Namespace) -> int:
+    from ogvla_model.synthetic import write_pickup_session
+
+    path = write_pickup_session(args.out, seed=args.seed, num_frames=args.frames, resolution=args.resolution)
+    print(f"wrote synthetic session {path} ({args.frames} frames)")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="ogvla-studio", description="OG-VLA: run, inspect, debug and teach a 3D-aware VLA.")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    r = sub.add_parser("render", help="fuse one frame of a session and render the four canonical views")
+    r.add_argument("--session", required=True, help="session folder")
+    r.add_argument("--frame", type=int, default=0)
+    r.add_argument("--out", required=True, help="output folder (cloud.ply and <view>.png)")
+    r.add_argument("--resolution", type=int, default=224)
+    r.add_argument("--splat-radius", type=int, default=1)
+    r.set_defaults(func=_cmd_render)
+
+    b = sub.add_parser("bench", help="benchmarks; print JSON of median milliseconds")
+    b.add_argument("what", choices=["geometry", "codec"])
+    b.add_argument("--repeats", type=int, default=30)
+    b.set_defaults(func=_cmd_bench)
+
+    s = sub.add_parser("synth", help="write a synthetic tabletop pickup session (no simulator needed)")
+    s.add_argument("--out", required=True)
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--frames", type=int, default=12)
+    s.add_argument("--resolution", type=int, default=128)
+    s.set_defaults(func=_cmd_synth)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (ValueError, FileNotFoundError, FileExistsError, IndexError, KeyError) as e:
+        print(f"ogvla-studio {args.command}: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
