@@ -37,3 +37,64 @@ def bench_geometry(repeats: int = 30) -> dict[str, float | int]:
         out[f"fuse_{key}_ms"] = median_ms(lambda: fuse(frames, ws), repeats)
         out[f"points_{key}"] = len(fuse(frames, ws))
     return out
+
+
+def corrupt(images: np.ndarray, rng: np.random.Generator, noise: float = 10 / 255, blur: int = 3) -> np.ndarray:
+    """What a generator's imperfection looks like to the decoder: a box blur and Gaussian pixel noise."""
+    from scipy import ndimage
+
+    x = ndimage.uniform_filter(images.astype(np.float32) / 255, (0, blur, blur, 0), mode="nearest")
+    x += rng.normal(0.0, noise, x.shape).astype(np.float32)
+    return np.clip(np.round(x * 255), 0, 255).astype(np.uint8)
+
+
+def bench_codec(repeats: int = 30, trials: int = 20) -> dict[str, float | int]:
+    """Encode one keyframe into 4x224² images and decode them (branch and bound, and the dense
+    224³ reference in the same run), on the synthetic tabletop in reconstruction mode."""
+    from .cloud import fuse
+    from .codec import CodecSpec, decode, encode
+    from .codec.argmax3d import argmax_point
+    from .codec.heatmaps import extract_heatmaps, matched_filter
+    from .keyframe import Keyframe
+    from .ortho import canonical_views
+    from .render import render_views
+    from .synthetic import TABLE_WORKSPACE, tabletop_observation
+
+    ws = TABLE_WORKSPACE
+    cams = canonical_views(ws, resolution=224)
+    views = render_views(fuse(tabletop_observation(0, 128).frames, ws), cams)
+    spec = CodecSpec(mode="reconstruction")
+    rng = np.random.default_rng(0)
+    kf = Keyframe.from_euler([0.25, 0.1, 0.2], [0.4, -0.3, 1.2], True)
+    drawn = encode(kf, cams, ws, spec, views.rgb).images
+    noisy = corrupt(drawn, rng)
+    # the 3D argmax alone, on the same smoothed heatmaps: branch and bound vs every voxel scored
+    trans = matched_filter(extract_heatmaps(drawn, cams, spec, views.rgb)[:, 0], spec.sigma(224))
+    few = max(3, repeats // 5)
+    out: dict[str, float | int] = {
+        "encode_ms": median_ms(lambda: encode(kf, cams, ws, spec, views.rgb), repeats),
+        "decode_ms": median_ms(lambda: decode(drawn, cams, spec, views.rgb), repeats),
+        "decode_noisy_ms": median_ms(lambda: decode(noisy, cams, spec, views.rgb), repeats),
+        "argmax_ms": median_ms(lambda: argmax_point(trans, cams, spec.combine, spec.eps), repeats),
+        "dense_reference_ms": median_ms(lambda: argmax_point(trans, cams, spec.combine, spec.eps, "dense"), few, 1),
+        "decode_with_dense_ms": median_ms(lambda: decode(drawn, cams, spec, views.rgb, search="dense"), few, 1),
+    }
+    out["argmax_speedup"] = out["dense_reference_ms"] / out["argmax_ms"]
+    out["decode_speedup"] = out["decode_with_dense_ms"] / out["decode_ms"]
+    # agreement: the voxel each search picks, over random keyframes, clean and noisy
+    worst, done = 0, 0
+    while done < trials:
+        p = rng.uniform(ws.lo, ws.hi)
+        k = Keyframe.from_euler(p, rng.uniform(-1.5, 1.5, 3), bool(rng.integers(2)))
+        try:
+            img = encode(k, cams, ws, spec, views.rgb).images
+        except ValueError:
+            continue
+        for im in (img, corrupt(img, rng)):
+            fast = decode(im, cams, spec, views.rgb).voxel_index
+            dense = decode(im, cams, spec, views.rgb, search="dense").voxel_index
+            worst = max(worst, int(np.max(np.abs(fast - dense))))
+        done += 1
+    out["agreement_voxels"] = worst
+    out["agreement_trials"] = 2 * trials
+    return out
