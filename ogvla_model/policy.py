@@ -1,0 +1,62 @@
+"""Policies: anything with `predict(observation) -> Prediction`.
+
+`Prediction` is what every policy returns (the oracle here, OG-VLA networks and remote servers
+later): the decoded keyframe, the views it saw, the annotated images and the decoder's diagnostics.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Protocol
+
+import numpy as np
+
+from .cloud import PointCloud, Workspace, fuse
+from .codec import CodecSpec, Decoded, decode, encode
+from .frame import Observation
+from .keyframe import Keyframe
+from .ortho import canonical_views
+from .render import OrthoViews, render_views
+
+
+@dataclass(frozen=True, eq=False)
+class Prediction:
+    keyframe: Keyframe
+    views: OrthoViews  # the canonical views the policy saw
+    images: np.ndarray  # (V, H, W, 3) uint8 annotated / generated images
+    decoded: Decoded
+    cloud: PointCloud | None = None
+    text: str = ""
+
+
+class Policy(Protocol):
+    workspace: Workspace
+
+    def predict(self, observation: Observation) -> Prediction: ...
+
+
+def observe(observation: Observation, workspace: Workspace, resolution: int = 224, splat_radius: int = 1) -> tuple[PointCloud, OrthoViews]:
+    """The shared front of every policy: fuse the frames and render the canonical views."""
+    cloud = fuse(observation.frames, workspace)
+    return cloud, render_views(cloud, canonical_views(workspace, resolution=resolution), splat_radius)
+
+
+class OraclePolicy:
+    """Takes the expert's next keyframe, draws it with the codec and decodes it back, so that every
+    oracle step exercises the codec end to end."""
+
+    def __init__(self, next_keyframe: Callable[[], Keyframe], workspace: Workspace,
+                 spec: CodecSpec = CodecSpec(), resolution: int = 224):
+        self.next_keyframe = next_keyframe
+        self.workspace = workspace
+        self.spec = spec
+        self.resolution = resolution
+
+    def predict(self, observation: Observation) -> Prediction:
+        cloud, views = observe(observation, self.workspace, self.resolution)
+        target = self.next_keyframe()
+        images = encode(target, views.cameras, self.workspace, self.spec, views.rgb).images
+        decoded = decode(images, views.cameras, self.spec, views.rgb)
+        kf = Keyframe(decoded.keyframe.position, decoded.keyframe.quaternion, decoded.keyframe.gripper_open,
+                      target.ignore_collisions)
+        return Prediction(kf, views, images, decoded, cloud, text="oracle")

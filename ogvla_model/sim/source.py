@@ -1,0 +1,195 @@
+"""`SimSource`: robosuite/MuJoCo as a live source of `Observation`s, with privileged state.
+
+Rendering: `MjSim.render` returns OpenGL-convention buffers (row 0 at the bottom), flipped here to
+the project's convention (row 0 at the top). The depth buffer must lie in [0, 1] before its
+conversion to metres; a bad buffer (seen in ~2 of 15 runs on these machines) is rendered again,
+and one that stays bad raises `SimRenderError` naming the camera, never a wrong cloud.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..cloud import Workspace
+from ..frame import Frame, Observation
+from .tasks import TaskSpec, task_spec
+
+os.environ.setdefault("MUJOCO_GL", "osmesa")
+os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+
+
+class SimUnavailable(RuntimeError):
+    pass
+
+
+class SimRenderError(RuntimeError):
+    pass
+
+
+def _import_robosuite():
+    try:
+        import robosuite
+        import robosuite.macros as macros
+    except ImportError as e:  # pragma: no cover - depends on the environment
+        raise SimUnavailable(
+            f"the simulator extra is not installed ({e}); install it with: pip install -e '.[sim]' "
+            "(robosuite==1.5.1, mujoco==3.3.7, h5py), and Debian's libosmesa6 for headless rendering"
+        ) from None
+    macros.IMAGE_CONVENTION = "opencv"
+    return robosuite
+
+
+@dataclass(frozen=True)
+class SimState:
+    """Privileged state, for experts, success checks and metrics (never shown to a policy)."""
+
+    eef_position: np.ndarray
+    eef_quaternion: np.ndarray  # xyzw
+    gripper_closed: bool  # the commanded state
+    gripper_opening: float  # finger gap in metres
+    object_position: np.ndarray
+    object_quaternion: np.ndarray  # xyzw
+    table_height: float
+
+
+def depth_buffer_to_metres(buffer: np.ndarray, near: float, far: float, camera: str) -> np.ndarray:
+    """MuJoCo's normalised depth buffer -> metres along the optical axis. Raises on a bad buffer."""
+    if not (np.all(np.isfinite(buffer)) and buffer.min() >= 0.0 and buffer.max() <= 1.0):
+        raise SimRenderError(
+            f"camera '{camera}': depth buffer outside [0, 1] (min {np.nanmin(buffer):.3g}, max {np.nanmax(buffer):.3g})"
+        )
+    return (near / (1.0 - buffer * (1.0 - near / far))).astype(np.float32)
+
+
+class SimSource:
+    """One robosuite environment of a task. `reset(seed, split)`, then `observation()` / `step()`."""
+
+    def __init__(
+        self,
+        task: str | TaskSpec = "pickup",
+        cameras: Sequence[str] | None = None,
+        resolution: int = 128,
+        control_freq: int = 20,
+    ):
+        self.task = task_spec(task) if isinstance(task, str) else task
+        self.cameras = tuple(cameras or self.task.cameras)
+        self.resolution = int(resolution)
+        suite = _import_robosuite()
+        from robosuite.controllers import load_composite_controller_config
+        from robosuite.utils.placement_samplers import UniformRandomSampler
+
+        cfg = load_composite_controller_config(controller="BASIC")
+        arm = cfg["body_parts"]["right"] if "right" in cfg["body_parts"] else cfg["body_parts"]["arms"]["right"]
+        arm.update(input_type="absolute", input_ref_frame="world")
+        r = self.task.placement_range
+        sampler = UniformRandomSampler(
+            name="ObjectSampler", x_range=[-r, r], y_range=[-r, r], rotation=None,
+            ensure_object_boundary_in_range=False, ensure_valid_placement=True,
+            reference_pos=(0, 0, 0.8), z_offset=0.01,
+        )
+        self.env = suite.make(
+            self.task.env_name, robots="Panda", controller_configs=cfg, has_renderer=False,
+            has_offscreen_renderer=True, use_camera_obs=False, control_freq=control_freq,
+            horizon=100_000, ignore_done=True, placement_initializer=sampler, hard_reset=False,
+        )
+        valid = self.camera_names_available()
+        unknown = [c for c in self.cameras if c not in valid]
+        if unknown:
+            raise ValueError(f"unknown camera(s) {unknown}; valid: {valid}")
+        self.workspace = Workspace(self.task.workspace)
+        self.control_freq = control_freq
+        self.gripper_closed = False
+        self.goal = 0.0
+        self.split = "train"
+        self.steps = 0
+
+    # --- episode -------------------------------------------------------------------------
+    def camera_names_available(self) -> list[str]:
+        m = self.env.sim.model
+        return [m.camera_id2name(i) for i in range(m.ncam)]
+
+    def reset(self, seed: int, split: str = "train", goal: float | None = None) -> Observation:
+        goals = self.task.goal_values(split)
+        rng = np.random.default_rng(seed)
+        self.goal = float(goal if goal is not None else goals[rng.integers(len(goals))])
+        self.split = split
+        np.random.seed(seed % (2**32))  # robosuite's placement sampler draws from numpy's global RNG
+        self.env.reset()
+        if split == "novel_object":
+            self._recolour_object((0.1, 0.3, 0.9, 1.0))
+        self.gripper_closed = False
+        self.steps = 0
+        return self.observation()
+
+    def _recolour_object(self, rgba) -> None:
+        m = self.env.sim.model
+        for gid in range(m.ngeom):
+            if m.geom_bodyid[gid] == self._object_body_id():
+                m.geom_matid[gid] = -1
+                m.geom_rgba[gid] = rgba
+        self.env.sim.forward()
+
+    def _object_body_id(self) -> int:
+        return int(self.env.cube_body_id)
+
+    @property
+    def instruction(self) -> str:
+        return self.task.text(self.goal)
+
+    # --- sensing -------------------------------------------------------------------------
+    def render_frame(self, camera: str, retries: int = 2) -> Frame:
+        from robosuite.utils import camera_utils
+
+        sim, h = self.env.sim, self.resolution
+        extent = sim.model.stat.extent
+        near, far = sim.model.vis.map.znear * extent, sim.model.vis.map.zfar * extent
+        for attempt in range(retries + 1):
+            rgb, buf = sim.render(camera_name=camera, width=h, height=h, depth=True)
+            try:
+                depth = depth_buffer_to_metres(buf[::-1], near, far, camera)
+                break
+            except SimRenderError:
+                if attempt == retries:
+                    raise
+        K = camera_utils.get_camera_intrinsic_matrix(sim, camera, h, h)
+        T = camera_utils.get_camera_extrinsic_matrix(sim, camera)
+        return Frame(camera, np.ascontiguousarray(rgb[::-1]), np.ascontiguousarray(depth), K, T)
+
+    def observation(self) -> Observation:
+        s = self.state()
+        return Observation(
+            tuple(self.render_frame(c) for c in self.cameras), self.instruction, self.steps / self.control_freq,
+            {"ee_position": s.eef_position, "ee_quaternion": s.eef_quaternion,
+             "gripper_open": np.asarray(not s.gripper_closed)},
+        )
+
+    def state(self) -> SimState:
+        robot = self.env.robots[0]
+        data = self.env.sim.data
+        site = robot.eef_site_id["right"]
+        q = Rotation.from_matrix(data.site_xmat[site].reshape(3, 3)).as_quat()
+        fingers = robot.gripper["right"]
+        qpos = data.qpos[[self.env.sim.model.get_joint_qpos_addr(j) for j in fingers.joints]]
+        bid = self._object_body_id()
+        obj_q = data.body_xquat[bid]  # wxyz
+        return SimState(
+            np.array(data.site_xpos[site]), q, self.gripper_closed, float(np.sum(np.abs(qpos))),
+            np.array(data.body_xpos[bid]), np.array([obj_q[1], obj_q[2], obj_q[3], obj_q[0]]),
+            float(self.env.model.mujoco_arena.table_offset[2]),
+        )
+
+    # --- acting --------------------------------------------------------------------------
+    def step_towards(self, position: np.ndarray, rotation: Rotation, close_gripper: bool) -> None:
+        """One control step with an absolute end-effector target (world frame)."""
+        self.gripper_closed = bool(close_gripper)
+        action = np.concatenate([position, rotation.as_rotvec(), [1.0 if close_gripper else -1.0]])
+        self.env.step(action)
+        self.steps += 1
+
+    def close(self) -> None:
+        self.env.close()
