@@ -10,7 +10,7 @@ setup:
 	@bash scripts/bootstrap.sh
 
 studio: setup
-	$(BIN)/ogvla-studio render --session sessions/sample-synthetic --frame 0 --out out/studio
+	$(BIN)/ogvla-studio render --session sessions/sample-pickup --frame 0 --out out/studio
 	@echo "Views and cloud written to out/studio/ (front.png top.png left.png right.png cloud.ply)"
 
 test: setup

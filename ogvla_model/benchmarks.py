@@ -98,3 +98,34 @@ def bench_codec(repeats: int = 30, trials: int = 20) -> dict[str, float | int]:
     out["agreement_voxels"] = worst
     out["agreement_trials"] = 2 * trials
     return out
+
+
+def bench_rerun(repeats: int = 10) -> dict[str, float | int]:
+    """Wall time of the same oracle eval (pickup, novel pose) without and with Rerun logging,
+    alternating so that both see the same machine state; `repeats` episodes each."""
+    import tempfile
+    from pathlib import Path
+
+    from ogvla_studio.rerun_log import RerunLogger
+
+    from .eval import evaluate
+    from .policy import OraclePolicy
+
+    def make(source, expert):
+        return OraclePolicy(expert.next_keyframe, source.workspace)
+
+    evaluate("pickup", "novel_pose", make, 1, progress=False)  # warm up (imports, first simulator)
+    plain, logged = [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        for i in range(2):
+            t0 = time.perf_counter()
+            evaluate("pickup", "novel_pose", make, repeats, seed=i, progress=False)
+            plain.append(time.perf_counter() - t0)
+            logger = RerunLogger(Path(tmp) / f"run{i}.rrd")
+            t0 = time.perf_counter()
+            evaluate("pickup", "novel_pose", make, repeats, seed=i, logger=logger, progress=False)
+            logger.close()
+            logged.append(time.perf_counter() - t0)
+            size = (Path(tmp) / f"run{i}.rrd").stat().st_size
+    p, l_ = float(np.median(plain)), float(np.median(logged))
+    return {"eval_s": p, "eval_with_rerun_s": l_, "rerun_overhead": (l_ - p) / p, "episodes": repeats, "rrd_mb": size / 1e6}

@@ -48,6 +48,68 @@ def _cmd_synth(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_record(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from ogvla_model.sim.record import record_episode
+    from ogvla_model.sim.source import SimSource
+    from ogvla_model.sim.tasks import task_spec
+
+    spec = task_spec(args.task)
+    spec.goal_values(args.split)
+    source = SimSource(spec, cameras=args.cameras, resolution=args.resolution)
+    out = Path(args.out)
+    try:
+        for ep in range(args.episodes):
+            seed = spec.seed_for(args.split, ep, args.seed)
+            path = out if args.episodes == 1 else out / f"{args.task}-{args.split}-seed{seed}"
+            with tqdm(desc=f"record {path.name}", unit="frame") as bar:
+                record_episode(source, path, seed, args.split, progress=lambda n: bar.update(1))
+            print(f"wrote {path}")
+    finally:
+        source.close()
+    return 0
+
+
+def _make_policy(name: str, resolution: int):
+    from ogvla_model.policy import OraclePolicy
+
+    if name == "oracle":
+        return lambda source, expert: OraclePolicy(expert.next_keyframe, source.workspace, resolution=resolution)
+    raise ValueError(f"unknown policy {name!r}; valid: ['oracle']")
+
+
+def _cmd_eval(args: argparse.Namespace) -> int:
+    from ogvla_model import atomic
+    from ogvla_model.eval import evaluate, format_table, summarize, to_json
+
+    make_policy = _make_policy(args.policy, args.view_resolution)
+    logger = None
+    if args.rrd:
+        from ogvla_studio.rerun_log import RerunLogger
+
+        logger = RerunLogger(args.rrd)
+    results = []
+    try:
+        for split in args.split:
+            results += evaluate(args.task, split, make_policy, args.episodes, args.seed, args.runs,
+                                args.resolution, logger=logger)
+    finally:
+        if logger:
+            logger.close()
+    rows = summarize(results)
+    print(format_table(rows))
+    for row in rows:
+        for f in row["failures"]:
+            print(f"  {row['task']}/{row['split']}: {f}")
+    if args.json:
+        atomic.write_json(args.json, to_json(results))
+        print(f"wrote {args.json}")
+    if args.rrd:
+        print(f"wrote {args.rrd}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="ogvla-studio", description="OG-VLA: run, inspect, debug and teach a 3D-aware VLA.")
     sub = p.add_subparsers(dest="command", required=True)
@@ -61,9 +123,32 @@ def build_parser() -> argparse.ArgumentParser:
     r.set_defaults(func=_cmd_render)
 
     b = sub.add_parser("bench", help="benchmarks; print JSON of median milliseconds")
-    b.add_argument("what", choices=["geometry", "codec"])
+    b.add_argument("what", choices=["geometry", "codec", "rerun"])
     b.add_argument("--repeats", type=int, default=30)
     b.set_defaults(func=_cmd_bench)
+
+    rec = sub.add_parser("record", help="record scripted demonstrations in the simulator as sessions")
+    rec.add_argument("--task", default="pickup")
+    rec.add_argument("--split", default="train")
+    rec.add_argument("--episodes", type=int, default=1)
+    rec.add_argument("--seed", type=int, default=0)
+    rec.add_argument("--out", required=True, help="the session folder (one episode) or a folder of sessions")
+    rec.add_argument("--cameras", nargs="+", default=None, help="default: the task's five cameras")
+    rec.add_argument("--resolution", type=int, default=128)
+    rec.set_defaults(func=_cmd_record)
+
+    ev = sub.add_parser("eval", help="closed-loop evaluation in the simulator")
+    ev.add_argument("--task", default="pickup")
+    ev.add_argument("--split", nargs="+", default=["novel_pose"])
+    ev.add_argument("--policy", default="oracle")
+    ev.add_argument("--episodes", type=int, default=20)
+    ev.add_argument("--runs", type=int, default=1, help="independent runs (seeds seed..seed+runs-1); std is over runs")
+    ev.add_argument("--seed", type=int, default=0)
+    ev.add_argument("--resolution", type=int, default=128, help="camera resolution")
+    ev.add_argument("--view-resolution", type=int, default=224, help="orthographic view resolution")
+    ev.add_argument("--rrd", default=None, help="write a Rerun recording here")
+    ev.add_argument("--json", default=None, help="write the results as JSON here")
+    ev.set_defaults(func=_cmd_eval)
 
     s = sub.add_parser("synth", help="write a synthetic tabletop pickup session (no simulator needed)")
     s.add_argument("--out", required=True)
@@ -78,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (ValueError, FileNotFoundError, FileExistsError, IndexError, KeyError) as e:
+    except (ValueError, FileNotFoundError, FileExistsError, IndexError, KeyError, RuntimeError) as e:
         print(f"ogvla-studio {args.command}: error: {e}", file=sys.stderr)
         return 2
 

@@ -59,10 +59,11 @@ class SimState:
 
 def depth_buffer_to_metres(buffer: np.ndarray, near: float, far: float, camera: str) -> np.ndarray:
     """MuJoCo's normalised depth buffer -> metres along the optical axis. Raises on a bad buffer."""
-    if not (np.all(np.isfinite(buffer)) and buffer.min() >= 0.0 and buffer.max() <= 1.0):
-        raise SimRenderError(
-            f"camera '{camera}': depth buffer outside [0, 1] (min {np.nanmin(buffer):.3g}, max {np.nanmax(buffer):.3g})"
-        )
+    finite = np.isfinite(buffer)
+    if not (finite.all() and buffer.min() >= 0.0 and buffer.max() <= 1.0):
+        vals = buffer[finite]
+        span = f"min {vals.min():.3g}, max {vals.max():.3g}" if vals.size else "no finite value"
+        raise SimRenderError(f"camera '{camera}': depth buffer outside [0, 1] ({span}, {int((~finite).sum())} non-finite)")
     return (near / (1.0 - buffer * (1.0 - near / far))).astype(np.float32)
 
 
@@ -84,8 +85,8 @@ class SimSource:
         from robosuite.utils.placement_samplers import UniformRandomSampler
 
         cfg = load_composite_controller_config(controller="BASIC")
-        arm = cfg["body_parts"]["right"] if "right" in cfg["body_parts"] else cfg["body_parts"]["arms"]["right"]
-        arm.update(input_type="absolute", input_ref_frame="world")
+        arm = dict(cfg["body_parts"]["right"], input_type="absolute", input_ref_frame="world")
+        cfg["body_parts"] = {"right": arm}  # a single Panda arm: the other parts only cause warnings
         r = self.task.placement_range
         sampler = UniformRandomSampler(
             name="ObjectSampler", x_range=[-r, r], y_range=[-r, r], rotation=None,
