@@ -10,8 +10,7 @@ setup:
 	@bash scripts/bootstrap.sh
 
 studio: setup
-	$(BIN)/ogvla-studio render --session sessions/sample-pickup --frame 0 --out out/studio
-	@echo "Views and cloud written to out/studio/ (front.png top.png left.png right.png cloud.ply)"
+	$(BIN)/ogvla-studio studio --session sessions/sample-pickup --policy oracle --port $(or $(PORT),8080) --push-port $(or $(PUSH_PORT),8081)
 
 test: setup
 	$(BIN)/python -m pytest -q
@@ -19,6 +18,8 @@ test: setup
 bench: setup
 	$(BIN)/ogvla-studio bench geometry
 	$(BIN)/ogvla-studio bench codec
+	$(BIN)/ogvla-studio bench studio
+	$(BIN)/ogvla-studio bench rerun
 
 clean:
 	rm -rf out .pytest_cache

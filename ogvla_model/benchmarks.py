@@ -39,20 +39,12 @@ def bench_geometry(repeats: int = 30) -> dict[str, float | int]:
     return out
 
 
-def corrupt(images: np.ndarray, rng: np.random.Generator, noise: float = 10 / 255, blur: int = 3) -> np.ndarray:
-    """What a generator's imperfection looks like to the decoder: a box blur and Gaussian pixel noise."""
-    from scipy import ndimage
-
-    x = ndimage.uniform_filter(images.astype(np.float32) / 255, (0, blur, blur, 0), mode="nearest")
-    x += rng.normal(0.0, noise, x.shape).astype(np.float32)
-    return np.clip(np.round(x * 255), 0, 255).astype(np.uint8)
-
-
 def bench_codec(repeats: int = 30, trials: int = 20) -> dict[str, float | int]:
     """Encode one keyframe into 4x224² images and decode them (branch and bound, and the dense
     224³ reference in the same run), on the synthetic tabletop in reconstruction mode."""
     from .cloud import fuse
     from .codec import CodecSpec, decode, encode
+    from .codec.noise import corrupt
     from .codec.argmax3d import argmax_point
     from .codec.heatmaps import extract_heatmaps, matched_filter
     from .keyframe import Keyframe
@@ -129,3 +121,38 @@ def bench_rerun(repeats: int = 10) -> dict[str, float | int]:
             size = (Path(tmp) / f"run{i}.rrd").stat().st_size
     p, l_ = float(np.median(plain)), float(np.median(logged))
     return {"eval_s": p, "eval_with_rerun_s": l_, "rerun_overhead": (l_ - p) / p, "episodes": repeats, "rrd_mb": size / 1e6}
+
+
+def bench_studio(repeats: int = 30) -> dict[str, float | int]:
+    """Time from choosing a frame to its cloud and four views being sent (5 cameras of 128² from the
+    bundled recording), and sequential scrubbing speed."""
+    import socket
+    from pathlib import Path
+
+    from ogvla_studio.studio.app import Studio
+
+    root = Path(__file__).resolve().parents[1] / "sessions"
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    studio = Studio(root, root / "sample-pickup", port=port)
+    try:
+        n = len(studio.session)
+        order = np.random.default_rng(0).permutation(n)[: min(n, repeats)]
+        times = []
+        for i in order:
+            t0 = time.perf_counter()
+            studio.show_frame(int(i))
+            times.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        for i in range(n):
+            studio.show_frame(i)
+        scrub = n / (time.perf_counter() - t0)
+        studio.show_frame(0)
+        pred_t = time.perf_counter()
+        studio.request_predict().result()
+        predict_ms = (time.perf_counter() - pred_t) * 1000
+    finally:
+        studio.close()
+    return {"frame_update_ms": float(np.median(times) * 1000), "scrub_fps": float(scrub), "frames": n,
+            "oracle_predict_ms": predict_ms, "points": len(studio.cloud)}

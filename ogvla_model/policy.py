@@ -13,6 +13,7 @@ import numpy as np
 
 from .cloud import PointCloud, Workspace, fuse
 from .codec import CodecSpec, Decoded, decode, encode
+from .codec.noise import corrupt
 from .frame import Observation
 from .keyframe import Keyframe
 from .ortho import canonical_views
@@ -46,16 +47,20 @@ class OraclePolicy:
     oracle step exercises the codec end to end."""
 
     def __init__(self, next_keyframe: Callable[[], Keyframe], workspace: Workspace,
-                 spec: CodecSpec = CodecSpec(), resolution: int = 224):
+                 spec: CodecSpec = CodecSpec(), resolution: int = 224, noise: float = 0.0, seed: int = 0):
         self.next_keyframe = next_keyframe
         self.workspace = workspace
         self.spec = spec
         self.resolution = resolution
+        self.noise = noise  # > 0: blur and pixel noise of this sigma (0-1) before decoding
+        self.rng = np.random.default_rng(seed)
 
     def predict(self, observation: Observation) -> Prediction:
         cloud, views = observe(observation, self.workspace, self.resolution)
         target = self.next_keyframe()
         images = encode(target, views.cameras, self.workspace, self.spec, views.rgb).images
+        if self.noise > 0:
+            images = corrupt(images, self.rng, self.noise)
         decoded = decode(images, views.cameras, self.spec, views.rgb)
         kf = Keyframe(decoded.keyframe.position, decoded.keyframe.quaternion, decoded.keyframe.gripper_open,
                       target.ignore_collisions)

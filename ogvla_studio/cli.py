@@ -110,6 +110,14 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_studio(args: argparse.Namespace) -> int:
+    from ogvla_studio.studio.app import serve
+
+    if args.policy != "oracle":
+        raise ValueError(f"unknown policy {args.policy!r}; valid: ['oracle']")
+    return serve(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="ogvla-studio", description="OG-VLA: run, inspect, debug and teach a 3D-aware VLA.")
     sub = p.add_subparsers(dest="command", required=True)
@@ -123,7 +131,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.set_defaults(func=_cmd_render)
 
     b = sub.add_parser("bench", help="benchmarks; print JSON of median milliseconds")
-    b.add_argument("what", choices=["geometry", "codec", "rerun"])
+    b.add_argument("what", choices=["geometry", "codec", "rerun", "studio"])
     b.add_argument("--repeats", type=int, default=30)
     b.set_defaults(func=_cmd_bench)
 
@@ -149,6 +157,15 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--rrd", default=None, help="write a Rerun recording here")
     ev.add_argument("--json", default=None, help="write the results as JSON here")
     ev.set_defaults(func=_cmd_eval)
+
+    st = sub.add_parser("studio", help="the browser workbench (viser)")
+    st.add_argument("--session", default=None, help="session folder to open")
+    st.add_argument("--sessions-root", default="sessions", help="folder the session picker lists")
+    st.add_argument("--policy", default="oracle")
+    st.add_argument("--host", default="127.0.0.1", help="bind address (default: this machine only)")
+    st.add_argument("--port", type=int, default=8080)
+    st.add_argument("--push-port", type=int, default=None, help="accept pushed observations on this port (POST /push)")
+    st.set_defaults(func=_cmd_studio)
 
     s = sub.add_parser("synth", help="write a synthetic tabletop pickup session (no simulator needed)")
     s.add_argument("--out", required=True)

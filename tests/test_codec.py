@@ -6,7 +6,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from ogvla_model.benchmarks import corrupt
+from ogvla_model.codec.noise import corrupt
 from ogvla_model.cloud import PointCloud, Workspace, fuse
 from ogvla_model.codec import IMAGE_MODES, CodecSpec, augment, decode, decode_heatmaps, encode
 from ogvla_model.codec.argmax3d import argmax_dense, argmax_voxel, axis_maps

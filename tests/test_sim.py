@@ -38,11 +38,14 @@ def test_two_sim_cameras_locate_the_cube(source):
     red = (r > 60) & (r > 2 * g) & (r > 2 * b)  # the cube's dark red wood texture
     cube = cloud.points[red]
     assert len(cube) > 30
-    # in the cube's own frame every red point lies on its surface (half size ~2.1 cm)
+    # in the cube's own frame every red point lies on its surface (robosuite draws its half size in 2.0-2.2 cm)
+    m = source.env.sim.model
+    half = max(m.geom_size[g][0] for g in range(m.ngeom) if m.geom_bodyid[g] == source.env.cube_body_id)
     local = Rotation.from_quat(s.object_quaternion).inv().apply(cube - s.object_position)
-    assert np.abs(local).max() < 0.021 + 0.005
+    # (95 %: an edge pixel's colour can come from the cube while its depth sample hits the table)
+    assert np.percentile(np.abs(local).max(axis=1), 95) < half + 0.005
     # the visible top face sits one half-size above the centre, and the x-y centre is recovered
-    top = local[local[:, 2] > 0.015]
+    top = local[local[:, 2] > half - 0.005]
     assert len(top) > 10
     centre_xy = (cube[:, :2].max(0) + cube[:, :2].min(0)) / 2
     assert np.linalg.norm(centre_xy - s.object_position[:2]) < 0.01

@@ -2,8 +2,10 @@
 
 Rendering: `MjSim.render` returns OpenGL-convention buffers (row 0 at the bottom), flipped here to
 the project's convention (row 0 at the top). The depth buffer must lie in [0, 1] before its
-conversion to metres; a bad buffer (seen in ~2 of 15 runs on these machines) is rendered again,
-and one that stays bad raises `SimRenderError` naming the camera, never a wrong cloud.
+conversion to metres; a bad buffer is rendered again, and one that stays bad raises
+`SimRenderError` naming the camera, never a wrong cloud. (The bad buffers seen on these machines,
+values near ±5e23, came from rendering while another simulator's GL context was current;
+`render_frame` now makes its own context current first.)
 """
 
 from __future__ import annotations
@@ -101,6 +103,7 @@ class SimSource:
         valid = self.camera_names_available()
         unknown = [c for c in self.cameras if c not in valid]
         if unknown:
+            self.env.close()
             raise ValueError(f"unknown camera(s) {unknown}; valid: {valid}")
         self.workspace = Workspace(self.task.workspace)
         self.control_freq = control_freq
@@ -143,13 +146,20 @@ class SimSource:
         return self.task.text(self.goal)
 
     # --- sensing -------------------------------------------------------------------------
-    def render_frame(self, camera: str, retries: int = 2) -> Frame:
+    def render_frame(self, camera: str, retries: int = 3) -> Frame:
         from robosuite.utils import camera_utils
 
         sim, h = self.env.sim, self.resolution
         extent = sim.model.stat.extent
         near, far = sim.model.vis.map.znear * extent, sim.model.vis.map.zfar * extent
+        ctx = sim._render_context_offscreen
         for attempt in range(retries + 1):
+            # robosuite makes its GL context current only when it creates it: with several
+            # simulators in one process (or another thread), render into ours, not the last one's.
+            ctx.gl_ctx.make_current()
+            if attempt:  # a bad buffer once: rebuild MuJoCo's GL resources before trying again
+                ctx.con.free()
+                ctx._set_mujoco_context_and_buffers()
             rgb, buf = sim.render(camera_name=camera, width=h, height=h, depth=True)
             try:
                 depth = depth_buffer_to_metres(buf[::-1], near, far, camera)

@@ -1,0 +1,197 @@
+"""The studio in a real browser (Playwright driving Debian's headless Chromium) and its server state."""
+
+import json
+import shutil
+import socket
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import REPO
+from ogvla_studio import connect
+from ogvla_studio.client import PushError
+from ogvla_studio.protocol import decode_observation, encode_observation
+
+CHROMIUM = Path("/usr/bin/chromium")
+ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--disable-background-networking",
+        "--disable-component-update", "--disable-sync", "--no-first-run"]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def root(tmp_path_factory):
+    r = tmp_path_factory.mktemp("sessions")
+    shutil.copytree(REPO / "sessions/sample-pickup", r / "sample-pickup")
+    bad = r / "broken"
+    bad.mkdir()
+    (bad / "manifest.json").write_text('{"format": "ogvla-session", "version": 99}')
+    return r
+
+
+@pytest.fixture(scope="module")
+def studio(root):
+    from ogvla_studio.studio.app import Studio
+
+    s = Studio(root, root / "sample-pickup", port=free_port(), push_port=free_port())
+    yield s
+    s.close()
+
+
+@pytest.fixture(scope="module")
+def browser():
+    if not CHROMIUM.exists():
+        pytest.skip("Debian chromium is not installed")
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=str(CHROMIUM), args=ARGS)
+        yield b
+        b.close()
+
+
+def open_page(browser, studio):
+    page = browser.new_page(viewport={"width": 1400, "height": 900})
+    hosts = []
+    page.on("request", lambda r: hosts.append(r.url.split("/")[2]))
+    page.goto(f"http://127.0.0.1:{studio.server.get_port()}")
+    page.get_by_text("Connected").wait_for(timeout=20_000)
+    return page, hosts
+
+
+def test_page_shows_the_sample_and_predicts_with_the_oracle(browser, studio, tmp_path):
+    page, hosts = open_page(browser, studio)
+    # server side: the sample's cloud, four views and the ground truth are loaded and sent
+    assert studio.session.name == "sample-pickup" and len(studio.cloud) > 10_000
+    assert studio.cloud_handle.points.shape[0] == len(studio.cloud)
+    assert studio.views.rgb.shape == (4, 224, 224, 3) and studio.views.coverage["top"] > 0.5
+    assert studio.gui_views.image.shape[0] > 400 and studio.gui_views.image.std() > 10
+    page.get_by_text("sample-pickup").first.wait_for()
+
+    page.get_by_role("tab", name="Predict").click()
+    page.get_by_role("button", name="Predict").click()
+    page.get_by_text("Error").first.wait_for(timeout=30_000)
+    pred = studio.prediction
+    assert pred is not None and studio.truth is not None
+    assert np.linalg.norm(pred.keyframe.position - studio.truth.position) < 0.01
+    assert pred.keyframe.gripper_open == studio.truth.gripper_open
+    assert studio.gui_generated.image.std() > 10 and not studio.busy
+    assert "Error** 0.0" in studio.gui_result.content
+    page.screenshot(path=str(tmp_path / "studio.png"))
+    assert (tmp_path / "studio.png").stat().st_size > 20_000
+    assert set(hosts) == {f"127.0.0.1:{studio.server.get_port()}"}, hosts  # nothing leaves this machine
+    page.close()
+
+
+def test_a_bad_session_shows_a_notification_and_the_server_lives_on(browser, studio):
+    page, _ = open_page(browser, studio)
+    n = len(studio.errors)
+    studio.gui_session.value = "broken"  # what choosing it in the dropdown does
+    page.get_by_text("Could not open session").wait_for(timeout=10_000)
+    assert "unknown format version 99" in studio.errors[n]
+    assert studio.session.name == "sample-pickup"  # the previous scene is kept
+    with pytest.raises(ValueError, match="not a session inside"):
+        studio.open_session_by_name("../../etc")
+    studio.gui_session.value = "sample-pickup"
+    page.close()
+
+
+def test_several_clients_see_the_same_frame(browser, studio):
+    a, _ = open_page(browser, studio)
+    b, _ = open_page(browser, studio)
+    studio.gui_frame.value = 30  # as the slider does
+    for page in (a, b):
+        page.get_by_text("frame 30/70").first.wait_for(timeout=10_000)
+    assert studio.frame_index == 30 and len(studio.server.get_clients()) >= 2
+    studio.gui_frame.value = 0
+    a.close()
+    b.close()
+
+
+def test_second_click_does_not_queue_runs(studio):
+    first = studio.request_predict()
+    second = studio.request_predict()
+    assert first is not None and second is None
+    first.result(timeout=30)
+    assert not studio.busy and studio.request_predict().result(timeout=30) is not None
+
+
+def test_pushed_frames_appear_and_malformed_pushes_are_rejected(studio):
+    from ogvla_model.session import Session
+
+    client = connect(studio.push.url)
+    obs = Session(REPO / "sessions/sample-pickup")[40]
+    n0 = studio.pushed
+    frame = client.push(obs)
+    assert frame == n0 + 1 and studio.session is None
+    assert studio.observation.frames[0].rgb.tobytes() == obs.frames[0].rgb.tobytes()
+    assert "live frame" in studio.gui_info.content
+    with pytest.raises(PushError, match="not an npz archive"):
+        client.push_bytes(b"this is not an npz")
+    bad = dict(np.load(__import__("io").BytesIO(encode_observation(obs))))
+    bad["frontview.depth"] = bad["frontview.depth"][:10]
+    buf = __import__("io").BytesIO()
+    np.savez(buf, **bad)
+    with pytest.raises(PushError, match=r"camera 'frontview': depth shape"):
+        client.push_bytes(buf.getvalue())
+    assert client.push(obs) == frame + 1  # the stream goes on
+    status = json.loads(urllib.request.urlopen(studio.push.url).read())
+    assert status["frames"] >= 2
+    studio.load_session(REPO / "sessions/sample-pickup")
+
+
+def test_protocol_round_trip_and_refuses_pickles():
+    from ogvla_model.synthetic import tabletop_observation
+
+    obs = tabletop_observation(0, 32)
+    back = decode_observation(encode_observation(obs))
+    assert back.camera_names == obs.camera_names and back.instruction == obs.instruction
+    np.testing.assert_array_equal(back.frames[1].depth, obs.frames[1].depth)
+    buf = __import__("io").BytesIO()
+    np.savez(buf, cameras=np.array([object()], dtype=object))
+    with pytest.raises(ValueError, match="without pickles"):
+        decode_observation(buf.getvalue())
+    buf = __import__("io").BytesIO()
+    np.savez(buf, cameras=np.array(["a"]))
+    with pytest.raises(ValueError, match=r"camera 'a': missing field"):
+        decode_observation(buf.getvalue())
+
+
+def test_recording_the_live_stream_writes_a_session(studio, root):
+    from ogvla_model.session import Session
+
+    sample = Session(REPO / "sessions/sample-pickup")
+    studio.gui_record.value = True
+    try:
+        client = connect(studio.push.url)
+        for i in (5, 6, 7):
+            client.push(sample[i])
+    finally:
+        studio.gui_record.value = False
+    rec = Session(studio.live_writer.root)
+    assert rec.root.parent == root and len(rec) == 3
+    np.testing.assert_array_equal(rec[2].frames[0].rgb, sample[7].frames[0].rgb)
+    studio.live_writer = None
+    studio.load_session(REPO / "sessions/sample-pickup")
+
+
+@pytest.mark.sim
+def test_live_simulator_closed_loop_in_the_studio(studio):
+    pytest.importorskip("robosuite")
+    studio.gui_seed.value = 100_003
+    errors = len(studio.errors)
+    studio.sim_reset()
+    rest = studio.sim[0].state().object_position[2]
+    for _ in range(3):  # pre-grasp, grasp, lift: predict with the oracle, then execute
+        assert studio.request_predict().result(timeout=60) is not None
+        studio.sim_execute()
+    lifted = studio.sim[0].state().object_position[2] - rest
+    assert lifted == pytest.approx(studio.sim[0].goal, abs=0.05)
+    assert "live frame" in studio.gui_info.content and len(studio.errors) == errors
+    studio.load_session(REPO / "sessions/sample-pickup")
