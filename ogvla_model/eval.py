@@ -45,7 +45,7 @@ class EvalLogger(Protocol):
     def episode_end(self, result: EpisodeResult) -> None: ...
 
 
-def run_episode(source, policy: Policy, expert, result: EpisodeResult, max_keyframes: int = 3,
+def run_episode(source, policy: Policy, expert, result: EpisodeResult, max_keyframes: int | None = None,
                 logger: EvalLogger | None = None) -> EpisodeResult:
     from .sim.executor import execute, hold
 
@@ -53,7 +53,7 @@ def run_episode(source, policy: Policy, expert, result: EpisodeResult, max_keyfr
     if logger:
         logger.episode_start(result)
     try:
-        for k in range(max_keyframes):
+        for k in range(max_keyframes or source.task.keyframes):
             obs = source.observation()
             target = expert.next_keyframe()
             try:
@@ -72,10 +72,9 @@ def run_episode(source, policy: Policy, expert, result: EpisodeResult, max_keyfr
                 break
             execute(source, kf)
         else:
-            heights = [p[2] for p in hold(source, source.task.hold_steps)]
-            result.success = expert.success(heights)
-            lifted = heights[-1] - expert.rest_height
-            result.reason = ("success" if result.success else "failed") + f": object raised {lifted * 100:.1f} cm for a {source.goal * 100:.0f} cm goal"
+            held = hold(source, source.task.hold_steps)
+            result.success = expert.success(held)
+            result.reason = ("success" if result.success else "failed") + ": " + expert.describe(held)
     finally:
         result.steps = source.steps
         result.wall_s = time.perf_counter() - t0
@@ -137,12 +136,12 @@ def summarize(results: list[EpisodeResult]) -> list[dict]:
 
 
 def format_table(rows: list[dict]) -> str:
-    lines = [f"{'task':8} {'split':13} {'episodes':>8} {'success':>14} {'pos err (cm)':>13} {'rot err (°)':>12}"]
+    lines = [f"{'task':10} {'split':13} {'episodes':>8} {'success':>14} {'pos err (cm)':>13} {'rot err (°)':>12}"]
     for r in rows:
         sr = f"{r['success_rate'] * 100:.1f} ± {r['success_std'] * 100:.1f} %"
         pos = f"{r['mean_position_error_m'] * 100:.2f}" if r["mean_position_error_m"] is not None else "-"
         rot = f"{r['mean_rotation_error_deg']:.2f}" if r["mean_rotation_error_deg"] is not None else "-"
-        lines.append(f"{r['task']:8} {r['split']:13} {r['episodes']:>8} {sr:>14} {pos:>13} {rot:>12}")
+        lines.append(f"{r['task']:10} {r['split']:13} {r['episodes']:>8} {sr:>14} {pos:>13} {rot:>12}")
     return "\n".join(lines)
 
 

@@ -93,6 +93,20 @@ def test_one_oracle_episode_succeeds_and_decodes_the_expert(source):
     assert len(r.position_errors) == 3 and max(r.position_errors) < 0.002 and max(r.rotation_errors_deg) < 2.0
 
 
+def test_one_oracle_door_episode_opens_the_latched_door():
+    door = SimSource("open_door", resolution=64)
+    try:
+        door.reset(100_001, "novel_state")
+        expert = make_expert(door)
+        r = run_episode(door, OraclePolicy(expert.next_keyframe, door.workspace), expert,
+                        EpisodeResult("open_door", "novel_state", 0, 0, 100_001, door.goal, door.instruction))
+        assert door.goal == 0.3 and "75 percent" in door.instruction
+        assert r.success, r.reason
+        assert len(r.position_errors) == 4 and abs(door.state().handle_angle) > 0.9  # it was unlatched
+    finally:
+        door.close()
+
+
 def test_failing_policies_fail_the_episode_not_the_eval(source):
     class Raises:
         workspace = source.workspace
@@ -117,7 +131,7 @@ def test_failing_policies_fail_the_episode_not_the_eval(source):
 
 
 def test_unknown_names_list_the_valid_ones(source):
-    with pytest.raises(ValueError, match=r"unknown task 'stack'; valid: \['pickup'\]"):
+    with pytest.raises(ValueError, match=r"unknown task 'stack'; valid: \['open_door', 'pickup'\]"):
         SimSource("stack")
     with pytest.raises(ValueError, match=r"unknown split 'novel_moon'; valid: \['train', 'novel_pose'"):
         source.reset(0, "novel_moon")
@@ -163,7 +177,7 @@ def test_eval_cli_writes_json_and_a_rerun_file_that_reads_back(tmp_path):
                         "--policy", "oracle", "--episodes", "2", "--seed", "3", "--resolution", "64",
                         "--json", str(out), "--rrd", str(rrd)], capture_output=True, text=True, cwd=REPO, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
-    assert "pickup   novel_pose" in r.stdout and "100.0 ± 0.0 %" in r.stdout
+    assert "pickup     novel_pose" in r.stdout and "100.0 ± 0.0 %" in r.stdout
     res = json.loads(out.read_text())["results"]
     assert res[0]["task"] == "pickup" and res[0]["split"] == "novel_pose" and res[0]["episodes"] == 2
     assert res[0]["success_rate"] == 1.0 and res[0]["mean_position_error_m"] < 0.002

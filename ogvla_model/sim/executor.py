@@ -14,7 +14,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from ..keyframe import Keyframe
-from .source import SimSource
+from .source import SimSource, SimState
 
 
 @dataclass(frozen=True)
@@ -39,7 +39,7 @@ def _errors(source: SimSource, kf: Keyframe) -> tuple[float, float]:
 def execute(
     source: SimSource,
     keyframe: Keyframe,
-    max_steps: int = 150,
+    max_steps: int = 200,
     speed: float = 0.02,
     angular_speed: float = 0.15,
     position_tolerance: float = 0.01,
@@ -84,8 +84,8 @@ def execute(
     return ExecutionResult(reached, steps, pos_err, rot_err)
 
 
-def hold(source: SimSource, steps: int, on_step: Callable[[SimSource], None] | None = None) -> list[np.ndarray]:
-    """Keep the current target for `steps` steps; returns the object's positions meanwhile."""
+def hold(source: SimSource, steps: int, on_step: Callable[[SimSource], None] | None = None) -> list[SimState]:
+    """Keep the current target for `steps` steps; returns the states meanwhile."""
     s = source.state()
     target, rotation = s.eef_position, Rotation.from_quat(s.eef_quaternion)
     out = []
@@ -93,5 +93,5 @@ def hold(source: SimSource, steps: int, on_step: Callable[[SimSource], None] | N
         source.step_towards(target, rotation, source.gripper_closed)
         if on_step is not None:
             on_step(source)
-        out.append(source.state().object_position)
+        out.append(source.state())
     return out

@@ -37,7 +37,7 @@ def record_episode(source: SimSource, out: str | Path, seed: int, split: str = "
 
     capture(source)
     keyframes = []
-    for _ in range(3):
+    for _ in range(source.task.keyframes):
         kf = expert.next_keyframe()
         execute(source, kf, on_step=capture)
         keyframes.append(AnnotatedKeyframe(len(poses) - 1, kf))

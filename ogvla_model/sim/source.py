@@ -54,9 +54,11 @@ class SimState:
     eef_quaternion: np.ndarray  # xyzw
     gripper_closed: bool  # the commanded state
     gripper_opening: float  # finger gap in metres
-    object_position: np.ndarray
+    object_position: np.ndarray  # the cube's centre, or the door handle's grasp site
     object_quaternion: np.ndarray  # xyzw
     table_height: float
+    articulation: float = 0.0  # the door's hinge angle (radians)
+    handle_angle: float = 0.0  # the door handle's (latch) angle (radians)
 
 
 def depth_buffer_to_metres(buffer: np.ndarray, near: float, far: float, camera: str) -> np.ndarray:
@@ -84,16 +86,20 @@ class SimSource:
         self.resolution = int(resolution)
         suite = _import_robosuite()
         from robosuite.controllers import load_composite_controller_config
+
+        from .envs import register
+
+        register()
         from robosuite.utils.placement_samplers import UniformRandomSampler
 
         cfg = load_composite_controller_config(controller="BASIC")
         arm = dict(cfg["body_parts"]["right"], input_type="absolute", input_ref_frame="world")
         cfg["body_parts"] = {"right": arm}  # a single Panda arm: the other parts only cause warnings
-        r = self.task.placement_range
+        t = self.task
         sampler = UniformRandomSampler(
-            name="ObjectSampler", x_range=[-r, r], y_range=[-r, r], rotation=None,
+            name="ObjectSampler", x_range=list(t.placement_x), y_range=list(t.placement_y), rotation=t.placement_rotation,
             ensure_object_boundary_in_range=False, ensure_valid_placement=True,
-            reference_pos=(0, 0, 0.8), z_offset=0.01,
+            reference_pos=t.placement_reference, z_offset=t.placement_z_offset,
         )
         self.env = suite.make(
             self.task.env_name, robots="Panda", controller_configs=cfg, has_renderer=False,
@@ -139,7 +145,13 @@ class SimSource:
         self.env.sim.forward()
 
     def _object_body_id(self) -> int:
+        if self.is_door:
+            return int(self.env.object_body_ids["door"])
         return int(self.env.cube_body_id)
+
+    @property
+    def is_door(self) -> bool:
+        return self.task.env_name.startswith("Door")
 
     @property
     def instruction(self) -> str:
@@ -188,11 +200,23 @@ class SimSource:
         qpos = data.qpos[[self.env.sim.model.get_joint_qpos_addr(j) for j in fingers.joints]]
         bid = self._object_body_id()
         obj_q = data.body_xquat[bid]  # wxyz
+        obj_pos, hinge, latch = np.array(data.body_xpos[bid]), 0.0, 0.0
+        if self.is_door:
+            obj_pos = np.array(data.site_xpos[self.env.door_handle_site_id])
+            hinge = float(data.qpos[self.env.hinge_qpos_addr])
+            latch = float(data.qpos[self.env.handle_qpos_addr])
         return SimState(
             np.array(data.site_xpos[site]), q, self.gripper_closed, float(np.sum(np.abs(qpos))),
-            np.array(data.body_xpos[bid]), np.array([obj_q[1], obj_q[2], obj_q[3], obj_q[0]]),
-            float(self.env.model.mujoco_arena.table_offset[2]),
+            obj_pos, np.array([obj_q[1], obj_q[2], obj_q[3], obj_q[0]]),
+            float(self.env.model.mujoco_arena.table_offset[2]), hinge, latch,
         )
+
+    def joint_frame(self, joint: str) -> tuple[np.ndarray, np.ndarray]:
+        """World anchor and unit axis of one of the object's joints (e.g. the door's hinge)."""
+        m, d = self.env.sim.model, self.env.sim.data
+        names = [j for j in self.env.door.joints if j.endswith(joint)]
+        jid = m.joint_name2id(names[0])
+        return np.array(d.xanchor[jid]), np.array(d.xaxis[jid])
 
     # --- acting --------------------------------------------------------------------------
     def step_towards(self, position: np.ndarray, rotation: Rotation, close_gripper: bool) -> None:

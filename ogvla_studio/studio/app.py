@@ -126,7 +126,9 @@ class Studio:
                 self.gui_volume = gui.add_checkbox("Show 3D score volume", initial_value=False)
             self.gui_result = gui.add_markdown("Press *Predict*.")
         with tabs.add_tab("Live", viser.Icon.ROBOT):
-            self.gui_task = gui.add_dropdown("Task", options=["pickup"], initial_value="pickup")
+            from ogvla_model.sim.tasks import TASKS
+
+            self.gui_task = gui.add_dropdown("Task", options=sorted(TASKS), initial_value="pickup")
             self.gui_seed = gui.add_number("Seed", initial_value=100_000, step=1)
             self.gui_reset = gui.add_button("Reset simulator")
             self.gui_execute = gui.add_button("Execute prediction")
