@@ -188,6 +188,9 @@ def test_live_simulator_closed_loop_in_the_studio(studio):
     errors = len(studio.errors)
     studio.sim_reset()
     rest = studio.sim[0].state().object_position[2]
+    t0 = studio.observation.timestamp
+    studio.sim_step()  # the Step button: time moves on, the arm holds still
+    assert studio.observation.timestamp == pytest.approx(t0 + 10 / studio.sim[0].control_freq)
     for _ in range(3):  # pre-grasp, grasp, lift: predict with the oracle, then execute
         assert studio.request_predict().result(timeout=60) is not None
         studio.sim_execute()

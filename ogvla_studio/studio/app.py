@@ -131,6 +131,7 @@ class Studio:
             self.gui_task = gui.add_dropdown("Task", options=sorted(TASKS), initial_value="pickup")
             self.gui_seed = gui.add_number("Seed", initial_value=100_000, step=1)
             self.gui_reset = gui.add_button("Reset simulator")
+            self.gui_step = gui.add_button("Step (10 control steps)")
             self.gui_execute = gui.add_button("Execute prediction")
             self.gui_record = gui.add_checkbox("Record live frames", initial_value=False)
             self.gui_push_info = gui.add_markdown("Push receiver off (start with --push-port).")
@@ -145,6 +146,7 @@ class Studio:
         self.gui_frame.on_update(lambda _: self.guarded("show frame", lambda: self.show_frame(int(self.gui_frame.value))))
         self.gui_predict.on_click(lambda _: self.request_predict())
         self.gui_reset.on_click(lambda _: self.guarded("reset the simulator", self.sim_reset))
+        self.gui_step.on_click(lambda _: self.guarded("step the simulator", self.sim_step))
         self.gui_execute.on_click(lambda _: self.guarded("execute the prediction", self.sim_execute))
         self.gui_show_cams.on_update(lambda _: self.guarded("show cameras", self._draw_cameras))
         self.gui_point_size.on_update(lambda _: self.guarded("redraw", self._draw_cloud))
@@ -369,6 +371,14 @@ class Studio:
         self.sim = (source, make_expert(source))
         self.session = None
         self._show_live(source.observation())
+
+    def sim_step(self, steps: int = 10) -> None:
+        from ogvla_model.sim.executor import hold
+
+        if self.sim is None or self.sim[1] is None:
+            raise ValueError("reset the simulator first")
+        hold(self.sim[0], steps)
+        self._show_live(self.sim[0].observation())
 
     def sim_execute(self) -> None:
         from ogvla_model.sim.executor import execute
