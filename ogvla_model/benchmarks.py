@@ -156,3 +156,48 @@ def bench_studio(repeats: int = 30) -> dict[str, float | int]:
         studio.close()
     return {"frame_update_ms": float(np.median(times) * 1000), "scrub_fps": float(scrub), "frames": n,
             "oracle_predict_ms": predict_ms, "points": len(studio.cloud)}
+
+
+def bench_model(repeats: int = 5) -> dict[str, float | int]:
+    """Tiny preset on this CPU: a training step (batch 4 x 4 views), one prediction at 20 and 100
+    DDIM steps (guidance 7, fuse + render + generate + decode), peak memory."""
+    import resource
+
+    from .codec import CodecSpec, decode
+    from .network.config import tiny
+    from .network.train import new_model
+    from .policy import observe
+    from .synthetic import TABLE_WORKSPACE, tabletop_observation
+
+    import torch
+
+    cfg = tiny()
+    obs = tabletop_observation(0, 128)
+    model = new_model(cfg, [obs.instruction])
+    _, views = observe(obs, TABLE_WORKSPACE, cfg.image_size)
+    batch4 = model.make_batch(np.repeat(views.rgb[None], 4, 0), [obs.instruction] * 4, np.repeat(views.rgb[None], 4, 0))
+    opt = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=1e-4)
+
+    def step():
+        out = model(batch4)
+        opt.zero_grad()
+        out["loss"].backward()
+        opt.step()
+
+    model.train()
+    train_ms = median_ms(step, repeats, 1)
+    model.eval()
+
+    def predict(steps):
+        _, v = observe(obs, TABLE_WORKSPACE, cfg.image_size)
+        images = model.generate(model.make_batch(v.rgb[None], [obs.instruction]), steps, 7.0)[0]
+        decode(images, v.cameras, CodecSpec(mode=cfg.codec_mode), v.rgb)
+
+    return {
+        "train_step_s": train_ms / 1000,
+        "predict_20_steps_s": median_ms(lambda: predict(20), repeats, 1) / 1000,
+        "predict_100_steps_s": median_ms(lambda: predict(100), max(2, repeats // 2), 0) / 1000,
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "parameters": sum(p.numel() for p in model.parameters()),
+        "trainable_parameters": sum(p.numel() for p in model.parameters() if p.requires_grad),
+    }

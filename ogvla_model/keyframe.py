@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -39,8 +40,11 @@ class Keyframe:
 
     @property
     def euler(self) -> np.ndarray:
-        """Euler angles (radians), scipy's extrinsic "xyz": x in [-pi, pi], y in [-pi/2, pi/2], z in [-pi, pi]."""
-        return self.rotation.as_euler("xyz")
+        """Euler angles (radians), scipy's extrinsic "xyz": x in [-pi, pi], y in [-pi/2, pi/2], z in [-pi, pi].
+        At gimbal lock (y = ±pi/2) scipy picks z = 0 (and would warn): the rotation is still exact."""
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            return self.rotation.as_euler("xyz")
 
     @property
     def matrix(self) -> np.ndarray:

@@ -65,3 +65,27 @@ class OraclePolicy:
         kf = Keyframe(decoded.keyframe.position, decoded.keyframe.quaternion, decoded.keyframe.gripper_open,
                       target.ignore_collisions)
         return Prediction(kf, views, images, decoded, cloud, text="oracle")
+
+
+class OGVLAPolicy:
+    """A trained OG-VLA network: fuse, render, generate the four annotated images, decode."""
+
+    def __init__(self, checkpoint_dir, steps: int = 20, guidance: float = 7.0, seed: int = 0,
+                 workspace: Workspace | None = None, combine: str = "product", eps: float = 1e-3, device: str = "cpu"):
+        from .network import checkpoint
+
+        self.model = checkpoint.load(checkpoint_dir, device)
+        self.cfg = self.model.cfg
+        self.workspace = workspace
+        self.steps, self.guidance, self.seed = steps, guidance, seed
+        self.spec = CodecSpec(mode=self.cfg.codec_mode, combine=combine, eps=eps)
+        self.device = device
+
+    def predict(self, observation: Observation, progress=None) -> Prediction:
+        if self.workspace is None:
+            raise ValueError("OGVLAPolicy needs a workspace (the session's or the simulator's)")
+        cloud, views = observe(observation, self.workspace, self.cfg.image_size)
+        batch = self.model.make_batch(views.rgb[None], [observation.instruction]).to(self.device)
+        images = self.model.generate(batch, self.steps, self.guidance, self.seed, progress)[0]
+        decoded = decode(images, views.cameras, self.spec, views.rgb)
+        return Prediction(decoded.keyframe, views, images, decoded, cloud, text=self.model.cfg.preset)

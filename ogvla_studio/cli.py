@@ -71,19 +71,27 @@ def _cmd_record(args: argparse.Namespace) -> int:
     return 0
 
 
-def _make_policy(name: str, resolution: int):
-    from ogvla_model.policy import OraclePolicy
+def _make_policy(name: str, resolution: int, steps: int = 20, guidance: float = 7.0):
+    from ogvla_model.policy import OGVLAPolicy, OraclePolicy
 
     if name == "oracle":
         return lambda source, expert: OraclePolicy(expert.next_keyframe, source.workspace, resolution=resolution)
-    raise ValueError(f"unknown policy {name!r}; valid: ['oracle']")
+    if Path(name).is_dir():
+        policy = OGVLAPolicy(name, steps=steps, guidance=guidance)  # load once, reuse per episode
+
+        def make(source, expert):
+            policy.workspace = source.workspace
+            return policy
+
+        return make
+    raise ValueError(f"unknown policy {name!r}; valid: 'oracle' or a checkpoint folder")
 
 
 def _cmd_eval(args: argparse.Namespace) -> int:
     from ogvla_model import atomic
     from ogvla_model.eval import evaluate, format_table, summarize, to_json
 
-    make_policy = _make_policy(args.policy, args.view_resolution)
+    make_policy = _make_policy(args.policy, args.view_resolution, args.steps, args.guidance)
     logger = None
     if args.rrd:
         from ogvla_studio.rerun_log import RerunLogger
@@ -113,9 +121,28 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 def _cmd_studio(args: argparse.Namespace) -> int:
     from ogvla_studio.studio.app import serve
 
-    if args.policy != "oracle":
-        raise ValueError(f"unknown policy {args.policy!r}; valid: ['oracle']")
+    if args.policy != "oracle" and not Path(args.policy).is_dir():
+        raise ValueError(f"unknown policy {args.policy!r}; valid: 'oracle' or a checkpoint folder")
     return serve(args)
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from ogvla_model.network.config import preset
+    from ogvla_model.network.dataset import build
+    from ogvla_model.network.train import TrainOptions, train
+
+    cfg = preset(args.preset)
+    sessions = [str(p) for d in args.data for p in (sorted(Path(d).iterdir()) if not (Path(d) / "manifest.json").exists() else [Path(d)])
+                if (Path(p) / "manifest.json").exists()]
+    if not sessions:
+        raise ValueError(f"no sessions found in {args.data}")
+    samples = build(sessions, cfg.image_size, cfg.codec_mode, args.augmentations, args.extra_states, args.seed)
+    print(f"{len(samples)} samples from {len(sessions)} sessions")
+    opts = TrainOptions(steps=args.steps, batch_size=args.batch_size, lr=args.lr, save_every=args.save_every, seed=args.seed)
+    result = train(samples, args.out, cfg, opts, resume=args.resume)
+    last = result["history"][-1] if result["history"] else {}
+    print(f"wrote {args.out} after {args.steps} steps; last loss {last.get('loss', float('nan')):.4f}")
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -131,7 +158,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.set_defaults(func=_cmd_render)
 
     b = sub.add_parser("bench", help="benchmarks; print JSON of median milliseconds")
-    b.add_argument("what", choices=["geometry", "codec", "rerun", "studio"])
+    b.add_argument("what", choices=["geometry", "codec", "rerun", "studio", "model"])
     b.add_argument("--repeats", type=int, default=30)
     b.set_defaults(func=_cmd_bench)
 
@@ -154,9 +181,25 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--seed", type=int, default=0)
     ev.add_argument("--resolution", type=int, default=128, help="camera resolution")
     ev.add_argument("--view-resolution", type=int, default=224, help="orthographic view resolution")
+    ev.add_argument("--steps", type=int, default=20, help="diffusion steps (checkpoint policies)")
+    ev.add_argument("--guidance", type=float, default=7.0, help="guidance scale (checkpoint policies)")
     ev.add_argument("--rrd", default=None, help="write a Rerun recording here")
     ev.add_argument("--json", default=None, help="write the results as JSON here")
     ev.set_defaults(func=_cmd_eval)
+
+    tr = sub.add_parser("train", help="train OG-VLA on sessions (accelerate; `accelerate launch` for several GPUs)")
+    tr.add_argument("--data", nargs="+", required=True, help="session folders, or folders of sessions")
+    tr.add_argument("--preset", default="tiny", choices=["tiny", "paper"])
+    tr.add_argument("--steps", type=int, default=1000)
+    tr.add_argument("--out", required=True, help="checkpoint folder (rewritten at every save)")
+    tr.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
+    tr.add_argument("--batch-size", type=int, default=4)
+    tr.add_argument("--lr", type=float, default=3e-4)
+    tr.add_argument("--augmentations", type=int, default=10, help="SE(3) augmentations per keyframe (paper: 10)")
+    tr.add_argument("--extra-states", type=float, default=0.0, help="also train from the first fraction of each motion (paper: 0.2)")
+    tr.add_argument("--save-every", type=int, default=200)
+    tr.add_argument("--seed", type=int, default=0)
+    tr.set_defaults(func=_cmd_train)
 
     st = sub.add_parser("studio", help="the browser workbench (viser)")
     st.add_argument("--session", default=None, help="session folder to open")

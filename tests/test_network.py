@@ -109,3 +109,98 @@ def test_tiling_ablation_builds_and_generates(tokenizer):
     batch = _batch(model, n=1)
     assert torch.isfinite(model(batch)["loss"])
     assert model.generate(batch, steps=1, guidance=1.0).shape == (1, 4, 64, 64, 3)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """A few real training steps on samples built from the bundled recording, checkpointed."""
+    from conftest import REPO
+    from ogvla_model.network.dataset import build
+    from ogvla_model.network.train import TrainOptions, train
+
+    samples = build([REPO / "sessions/sample-pickup"], 64, augmentations=1, progress=False)
+    out = tmp_path_factory.mktemp("ckpt")
+    result = train(samples, out, tiny(), TrainOptions(steps=4, save_every=2), progress=False)
+    return out, samples, result
+
+
+def test_samples_pair_views_with_drawn_targets(trained):
+    from ogvla_model.network.dataset import sample_frames
+
+    _, samples, _ = trained
+    assert sample_frames([12, 49, 60]) == [(0, 0), (12, 1), (49, 2)]
+    assert sample_frames([10, 20], 0.2) == [(0, 0), (1, 0), (2, 0), (10, 1), (11, 1), (12, 1)]
+    assert len(samples) == 3 * 2 and samples.views.shape == (6, 4, 64, 64, 3)
+    red = (samples.targets[..., 0] > 200) & (samples.targets[..., 1] < 80) & (samples.targets[..., 2] < 80)
+    assert red.any(axis=(2, 3)).all()  # every target view carries a translation hotspot
+    assert samples.steps[:2] == [1, 1] and "cm above the table" in samples.instructions[0]
+
+
+def test_checkpoint_round_trip_predicts_identically(trained):
+    from ogvla_model.network import checkpoint
+    from ogvla_model.network.model import OGVLA
+
+    out, samples, result = trained
+    assert {"config.json", "tokenizer.json", "model.safetensors", "optimizer.safetensors", "trainer.json"} <= {
+        p.name for p in out.iterdir()}
+    assert result["history"][-1]["step"] == 3
+    a, b = checkpoint.load(out), checkpoint.load(out)
+    batch = a.make_batch(samples.views[:1], samples.instructions[:1])
+    np.testing.assert_array_equal(a.generate(batch, steps=3, seed=5), b.generate(batch, steps=3, seed=5))
+    as_json = lambda c: __import__("json").loads(__import__("json").dumps(c.to_json()))  # tuples become lists
+    assert isinstance(a, OGVLA) and as_json(a.cfg) == as_json(tiny())
+
+
+def test_resume_continues_from_the_saved_step(trained, tmp_path):
+    import shutil
+
+    from ogvla_model.network.train import TrainOptions, train
+
+    out, samples, first = trained
+    copy = tmp_path / "c"
+    shutil.copytree(out, copy)
+    result = train(samples, copy, options=TrainOptions(steps=6, save_every=2), resume=True, progress=False)
+    steps = [h["step"] for h in result["history"]]
+    assert steps[-1] == 5 and result["history"][: len(first["history"])] == first["history"]  # history carried on
+
+
+def test_bad_checkpoints_give_clear_errors(trained, tmp_path):
+    import shutil
+
+    from ogvla_model.network import checkpoint
+
+    out, _, _ = trained
+    with pytest.raises(checkpoint.CheckpointError, match="not a checkpoint folder"):
+        checkpoint.load(tmp_path / "nowhere")
+    bad = tmp_path / "b"
+    shutil.copytree(out, bad)
+    (bad / "tokenizer.json").unlink()
+    with pytest.raises(checkpoint.CheckpointError, match="tokenizer file missing"):
+        checkpoint.load(bad)
+    shutil.rmtree(bad)
+    shutil.copytree(out, bad)
+    cfg = __import__("json").loads((bad / "config.json").read_text())
+    cfg["llm"]["hidden_size"] = 96
+    (bad / "config.json").write_text(__import__("json").dumps(cfg))
+    with pytest.raises(checkpoint.CheckpointError, match="does not match .*config.json: .* of the wrong shape"):
+        checkpoint.load(bad)
+    (bad / "config.json").write_text('{"format": "something-else"}')
+    with pytest.raises(checkpoint.CheckpointError, match="field 'format' must be 'ogvla-checkpoint'"):
+        checkpoint.load(bad)
+    (bad / "config.json").write_text(__import__("json").dumps({**cfg, "version": 9}))
+    with pytest.raises(checkpoint.CheckpointError, match="'version' is 9"):
+        checkpoint.load(bad)
+
+
+def test_ogvla_policy_predicts_a_decodable_prediction(trained):
+    from conftest import REPO
+    from ogvla_model.policy import OGVLAPolicy
+    from ogvla_model.session import Session
+
+    out, _, _ = trained
+    s = Session(REPO / "sessions/sample-pickup")
+    p = OGVLAPolicy(out, steps=2, workspace=s.workspace)
+    pred = p.predict(s[0])
+    assert pred.images.shape == (4, 64, 64, 3) and pred.views.rgb.shape == (4, 64, 64, 3)
+    assert np.all(np.isfinite(pred.keyframe.position)) and len(pred.decoded.views) == 4
+    assert p.predict(s[0]).keyframe.position.tolist() == pred.keyframe.position.tolist()  # seeded

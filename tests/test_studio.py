@@ -57,11 +57,17 @@ def browser():
 
 
 def open_page(browser, studio):
+    import time
+
+    before = set(studio.server.get_clients())
     page = browser.new_page(viewport={"width": 1400, "height": 900})
     hosts = []
     page.on("request", lambda r: hosts.append(r.url.split("/")[2]))
     page.goto(f"http://127.0.0.1:{studio.server.get_port()}")
     page.get_by_text("Connected").wait_for(timeout=20_000)
+    deadline = time.time() + 10
+    while not set(studio.server.get_clients()) - before and time.time() < deadline:
+        time.sleep(0.05)  # the server registers the client a moment after the page says "Connected"
     return page, hosts
 
 
@@ -198,3 +204,25 @@ def test_live_simulator_closed_loop_in_the_studio(studio):
     assert lifted == pytest.approx(studio.sim[0].goal, abs=0.05)
     assert "live frame" in studio.gui_info.content and len(studio.errors) == errors
     studio.load_session(REPO / "sessions/sample-pickup")
+
+
+def test_checkpoint_policy_in_the_studio(studio, tmp_path):
+    """A checkpoint folder as the policy: a missing one is a notification, a real one predicts."""
+    from ogvla_model.network import checkpoint
+    from ogvla_model.network.config import tiny
+    from ogvla_model.network.train import new_model
+
+    studio.gui_policy.value = "checkpoint"
+    try:
+        studio.gui_checkpoint.value = str(tmp_path / "missing")
+        n = len(studio.errors)
+        assert studio.request_predict().result(timeout=30) is None
+        assert "not a checkpoint folder" in studio.errors[n]
+        checkpoint.save(new_model(tiny(), ["raise the cube 10 cm above the table"]), tmp_path / "ck")
+        studio.gui_checkpoint.value = str(tmp_path / "ck")
+        studio.gui_steps.value = 2
+        pred = studio.request_predict().result(timeout=120)
+        assert pred is not None and pred.images.shape == (4, 64, 64, 3)
+        assert studio.gui_generated.image is not None and "Predicted" in studio.gui_result.content
+    finally:
+        studio.gui_policy.value = "oracle"

@@ -10,7 +10,6 @@ all the decoder reads, is unchanged.
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -50,13 +49,6 @@ def gaussian_window(shape: tuple[int, int], centre: np.ndarray, sigma: float) ->
     gx = np.exp(-((np.arange(c0, c1, dtype=np.float32) + 0.5 - centre[0]) ** 2) / (2 * sigma**2))
     gy = np.exp(-((np.arange(r0, r1, dtype=np.float32) + 0.5 - centre[1]) ** 2) / (2 * sigma**2))
     return (slice(r0, r1), slice(c0, c1)), np.outer(gy, gx).astype(np.float32)
-
-
-def euler_xyz(keyframe: Keyframe) -> np.ndarray:
-    """Euler "xyz" angles; at gimbal lock scipy picks z = 0 and warns, which is fine for drawing."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)
-        return keyframe.euler
 
 
 def check_encodable(keyframe: Keyframe, cameras: Sequence[OrthoCamera], workspace: Workspace, spec: CodecSpec) -> np.ndarray:
@@ -107,7 +99,7 @@ def encode(
     if views_rgb is not None and len(views_rgb) != n:
         raise ValueError(f"got {len(views_rgb)} rendered views for {n} cameras")
     t_px = check_encodable(keyframe, cameras, workspace, spec)
-    euler = euler_xyz(keyframe)
+    euler = keyframe.euler
     sigma = spec.sigma(w)
     images = spec.background_uint8(views_rgb, (n, h, w, 3))
     heatmaps = np.zeros((n, 2, h, w), dtype=np.float32)

@@ -97,7 +97,7 @@ def tiny() -> OGVLAConfig:
         text=dict(hidden_size=64, intermediate_size=128, num_hidden_layers=2, num_attention_heads=4,
                   max_position_embeddings=128, projection_dim=64),
         # attention only at 16² and 8²: at 64² one self-attention layer costs seconds on a CPU
-        unet=dict(sample_size=64, block_out_channels=(32, 64, 64, 128), layers_per_block=1,
+        unet=dict(sample_size=64, block_out_channels=(16, 32, 64, 64), layers_per_block=1,
                   down_block_types=("DownBlock2D", "DownBlock2D", "CrossAttnDownBlock2D", "CrossAttnDownBlock2D"),
                   up_block_types=("CrossAttnUpBlock2D", "CrossAttnUpBlock2D", "UpBlock2D", "UpBlock2D"),
                   cross_attention_dim=64, attention_head_dim=8, norm_num_groups=8),

@@ -50,7 +50,7 @@ def list_sessions(root: Path) -> list[str]:
 
 class Studio:
     def __init__(self, sessions_root: str | Path = "sessions", session: str | Path | None = None,
-                 host: str = "127.0.0.1", port: int = 8080, push_port: int | None = None):
+                 host: str = "127.0.0.1", port: int = 8080, push_port: int | None = None, checkpoint: str | None = None):
         self.root = Path(sessions_root).resolve()
         self.server = viser.ViserServer(host=host, port=port, verbose=False)
         self.server.scene.set_up_direction("+z")
@@ -78,6 +78,8 @@ class Studio:
 
             self.push = PushReceiver(host, push_port, self.receive_push)
             self.gui_push_info.content = f"Push frames to `{self.push.url}` (see `ogvla_studio.connect`)."
+        if checkpoint:
+            self.gui_policy.value, self.gui_checkpoint.value = "checkpoint", str(checkpoint)
         if session is not None:
             self.guarded("open session", lambda: self.load_session(session))
 
@@ -112,7 +114,8 @@ class Studio:
             self.gui_show_cams = gui.add_checkbox("Camera frustums", initial_value=True)
             self.gui_point_size = gui.add_slider("Point size (mm)", min=1, max=10, step=0.5, initial_value=3)
         with tabs.add_tab("Predict", viser.Icon.WAND):
-            self.gui_policy = gui.add_dropdown("Policy", options=["oracle"], initial_value="oracle")
+            self.gui_policy = gui.add_dropdown("Policy", options=["oracle", "checkpoint"], initial_value="oracle")
+            self.gui_checkpoint = gui.add_text("Checkpoint folder", initial_value="")
             self.gui_instruction = gui.add_text("Instruction", initial_value="")
             self.gui_predict = gui.add_button("Predict", icon=viser.Icon.PLAYER_PLAY)
             self.gui_progress = gui.add_progress_bar(0.0, visible=False, animated=True)
@@ -274,11 +277,30 @@ class Studio:
 
     def make_policy(self):
         name = self.gui_policy.value
+        if name == "checkpoint":
+            return self._checkpoint_policy()
         if name != "oracle":
             raise ValueError(f"unknown policy {name!r}")
         truth = self._oracle_target()
         return OraclePolicy(lambda: truth, self.workspace, self.codec_spec(), VIEW_RESOLUTION,
                             noise=float(self.gui_noise.value) / 255)
+
+    def _checkpoint_policy(self):
+        from ogvla_model.policy import OGVLAPolicy
+
+        folder = self.gui_checkpoint.value.strip()
+        if not folder:
+            raise ValueError("type the checkpoint folder first")
+        cached = getattr(self, "_ogvla", None)
+        if cached is None or cached[0] != folder:
+            self.notify("Loading", f"checkpoint {folder}")
+            cached = (folder, OGVLAPolicy(folder))
+            self._ogvla = cached
+        policy = cached[1]
+        spec = self.codec_spec()
+        policy.workspace, policy.steps, policy.guidance = self.workspace, int(self.gui_steps.value), float(self.gui_guidance.value)
+        policy.spec = CodecSpec(mode=policy.cfg.codec_mode, combine=spec.combine, eps=spec.eps)
+        return policy
 
     def _oracle_target(self) -> Keyframe:
         if self.sim is not None and self.session is None:
@@ -432,7 +454,8 @@ class Studio:
 
 
 def serve(args) -> int:
-    studio = Studio(args.sessions_root, args.session, args.host, args.port, args.push_port)
+    checkpoint = None if args.policy == "oracle" else args.policy
+    studio = Studio(args.sessions_root, args.session, args.host, args.port, args.push_port, checkpoint)
     print(f"ogvla-studio: open http://{args.host}:{studio.server.get_port()} (push: {studio.push.url if studio.push else 'off'})", flush=True)
     try:
         while True:
