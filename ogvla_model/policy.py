@@ -71,7 +71,8 @@ class OGVLAPolicy:
     """A trained OG-VLA network: fuse, render, generate the four annotated images, decode."""
 
     def __init__(self, checkpoint_dir, steps: int = 20, guidance: float = 7.0, seed: int = 0,
-                 workspace: Workspace | None = None, combine: str = "product", eps: float = 1e-3, device: str = "cpu"):
+                 workspace: Workspace | None = None, combine: str = "product", eps: float = 1e-3, device: str = "cpu",
+                 response_tokens: int = 48):
         from .network import checkpoint
 
         self.model = checkpoint.load(checkpoint_dir, device)
@@ -80,6 +81,7 @@ class OGVLAPolicy:
         self.steps, self.guidance, self.seed = steps, guidance, seed
         self.spec = CodecSpec(mode=self.cfg.codec_mode, combine=combine, eps=eps)
         self.device = device
+        self.response_tokens = response_tokens  # 0: skip the text response
 
     def predict(self, observation: Observation, progress=None) -> Prediction:
         if self.workspace is None:
@@ -88,4 +90,5 @@ class OGVLAPolicy:
         batch = self.model.make_batch(views.rgb[None], [observation.instruction]).to(self.device)
         images = self.model.generate(batch, self.steps, self.guidance, self.seed, progress)[0]
         decoded = decode(images, views.cameras, self.spec, views.rgb)
-        return Prediction(decoded.keyframe, views, images, decoded, cloud, text=self.model.cfg.preset)
+        text = self.model.respond(batch, self.response_tokens) if self.response_tokens else ""
+        return Prediction(decoded.keyframe, views, images, decoded, cloud, text=text)

@@ -204,3 +204,22 @@ def test_ogvla_policy_predicts_a_decodable_prediction(trained):
     assert pred.images.shape == (4, 64, 64, 3) and pred.views.rgb.shape == (4, 64, 64, 3)
     assert np.all(np.isfinite(pred.keyframe.position)) and len(pred.decoded.views) == 4
     assert p.predict(s[0]).keyframe.position.tolist() == pred.keyframe.position.tolist()  # seeded
+    assert isinstance(pred.text, str)
+
+
+def test_the_llm_learns_the_response_text(tokenizer):
+    """After fitting one sample, greedy decoding after the image tokens gives the appendix sentence."""
+    from ogvla_model.network.prompt import response
+
+    torch.manual_seed(0)
+    model = OGVLA(tiny(), tokenizer)
+    batch = _batch(model, n=1)
+    params = [p for n, p in model.named_parameters() if p.requires_grad and not n.startswith("generator")]
+    opt = torch.optim.AdamW(params, lr=3e-3)
+    for _ in range(120):
+        _, _, _, _, lm = model.encode(batch)
+        opt.zero_grad()
+        lm.backward()
+        opt.step()
+    model.eval()
+    assert model.respond(batch) == response("raise the cube 30 cm above the table", 1)

@@ -34,6 +34,7 @@ class OGVLAConfig:
     lora_rank: int = 8
     lora_alpha: int = 16
     lora_targets: tuple[str, ...] = ("q_proj", "k_proj", "v_proj", "o_proj")
+    lora_modules_to_save: tuple[str, ...] = ()  # trained in full beside LoRA (tiny: the randomly initialised head)
     condition_dropout: float = 0.1  # classifier-free guidance
     lm_loss_weight: float = 0.1
     prediction_type: str = "v_prediction"
@@ -45,6 +46,7 @@ class OGVLAConfig:
     def __post_init__(self) -> None:
         self.views = tuple(self.views)
         self.lora_targets = tuple(self.lora_targets)
+        self.lora_modules_to_save = tuple(self.lora_modules_to_save)
         if self.image_size <= 0 or self.image_size % 8:
             raise ValueError(f"config field 'image_size' must be a positive multiple of 8, got {self.image_size}")
         if len(self.views) != 4 and self.tiling:
@@ -101,7 +103,10 @@ def tiny() -> OGVLAConfig:
                   down_block_types=("DownBlock2D", "DownBlock2D", "CrossAttnDownBlock2D", "CrossAttnDownBlock2D"),
                   up_block_types=("CrossAttnUpBlock2D", "CrossAttnUpBlock2D", "UpBlock2D", "UpBlock2D"),
                   cross_attention_dim=64, attention_head_dim=8, norm_num_groups=8),
-        vae=None, lora_rank=8, lora_alpha=16,
+        vae=None, lora_rank=16, lora_alpha=32,
+        # a random base LLM: LoRA also on the MLPs, and the output head trained in full
+        lora_targets=("q_proj", "k_proj", "v_proj", "o_proj", "gate_proj", "up_proj", "down_proj"),
+        lora_modules_to_save=("lm_head",),
     )
 
 

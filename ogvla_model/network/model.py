@@ -57,7 +57,8 @@ class OGVLA(nn.Module):
         self.special = special_ids(tokenizer)
         vocab = tokenizer.get_vocab_size()
         self.vision = VisualEncoder(cfg.vision)
-        self.llm = LanguageModel(cfg.llm, self.special, vocab, cfg.lora_rank, cfg.lora_alpha, cfg.lora_targets)
+        self.llm = LanguageModel(cfg.llm, self.special, vocab, cfg.lora_rank, cfg.lora_alpha, cfg.lora_targets,
+                                 cfg.lora_modules_to_save)
         self.text_encoder = CLIPTextModel(CLIPTextConfig(**{**cfg.text, "vocab_size": vocab}, pad_token_id=self.special[PAD],
                                                          bos_token_id=self.special[BOS], eos_token_id=self.special[EOS]))
         self.text_encoder.requires_grad_(False)  # SD's CLIP text encoder stays as it is
@@ -123,6 +124,16 @@ class OGVLA(nn.Module):
         g = torch.Generator(device="cpu").manual_seed(seed)
         out = self.generator.sample(batch.views * 2 - 1, context, uncond, steps, guidance, g, progress)
         return to_uint8(out)
+
+    @torch.no_grad()
+    def respond(self, batch: Batch, max_tokens: int = 48) -> str:
+        """The LLM's text response for the first sample (the appendix's sentence once trained)."""
+        ids = batch.input_ids[:1]
+        last = self.special[IMAGE_TOKENS[-1]]
+        end = int((ids[0] == last).nonzero()[0]) + 1
+        cls, _ = self.vision(batch.views[:1])
+        tokens = self.llm.respond(ids[:, :end], self.input_projection(cls), max_tokens)
+        return self.tokenizer.decode(tokens)
 
     def parameter_counts(self) -> dict[str, int]:
         parts = {"vision": self.vision, "llm": self.llm, "text_encoder": self.text_encoder, "unet": self.generator.unet,
