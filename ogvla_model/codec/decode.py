@@ -9,7 +9,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Sequence
 
 import numpy as np
@@ -74,16 +74,10 @@ def decode(
     is_open, sure = gripper_votes(np.asarray(images), spec)
     votes = np.where(is_open, sure, -sure)
     gripper_open = bool(votes.sum() >= 0)
-    views = tuple(_replace(v, gripper_open=bool(o)) for v, o in zip(out.views, is_open))
+    views = tuple(replace(v, gripper_open=bool(o)) for v, o in zip(out.views, is_open))
     kf = Keyframe(out.keyframe.position, out.keyframe.quaternion, gripper_open)
     return Decoded(kf, out.confidence, out.rotation_confidence, float(abs(votes.mean())), views, heat,
                    out.voxel_index, out.score_volume, out.score_grid, out.notes)
-
-
-def _replace(v: ViewDiagnostics, **kw) -> ViewDiagnostics:
-    from dataclasses import replace
-
-    return replace(v, **kw)
 
 
 def decode_heatmaps(

@@ -166,18 +166,17 @@ WINDOW = np.arange(-2, 3)
 def peaks_2d(maps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(K, H, W) maps -> (K, 2) sub-pixel (col, row) peaks and (K,) peak values: the argmax,
     refined by a log-quadratic fit over a 5-pixel window along each axis."""
-    search = fit = maps
-    k, h, w = search.shape
-    flat = search.reshape(k, -1).argmax(1)
+    k, h, w = maps.shape
+    flat = maps.reshape(k, -1).argmax(1)
     r, c = np.divmod(flat, w)
     idx = np.arange(k)[:, None]
     cols, rows = c[:, None] + WINDOW, r[:, None] + WINDOW
     vc, vr = (cols >= 0) & (cols < w), (rows >= 0) & (rows < h)
-    along_c = fit[idx, r[:, None], np.clip(cols, 0, w - 1)]
-    along_r = fit[idx, np.clip(rows, 0, h - 1), c[:, None]]
+    along_c = maps[idx, r[:, None], np.clip(cols, 0, w - 1)]
+    along_r = maps[idx, np.clip(rows, 0, h - 1), c[:, None]]
     off_c = log_quadratic_vertex(along_c, vc, WINDOW)
     off_r = log_quadratic_vertex(along_r, vr, WINDOW)
-    return np.stack([c + 0.5 + off_c, r + 0.5 + off_r], axis=1), search[np.arange(k), r, c]
+    return np.stack([c + 0.5 + off_c, r + 0.5 + off_r], axis=1), maps[np.arange(k), r, c]
 
 
 def bilinear(maps: np.ndarray, uv: np.ndarray) -> np.ndarray:

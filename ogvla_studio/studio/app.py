@@ -91,15 +91,18 @@ class Studio:
             except Exception:  # a client that is going away must not stop the others' notice
                 log.debug("could not notify client %s", client.client_id, exc_info=True)
 
+    def fail(self, what: str, message: str) -> None:
+        self.errors.append(f"{what}: {message}")
+        self.notify(f"Could not {what}", message, error=True)
+
     def guarded(self, what: str, fn: Callable[[], object]):
-        """Run `fn`; an exception becomes a notification and a log line, never a dead server."""
+        """Run `fn`; an exception becomes a notification and a log line, never a dead server.
+        Returns fn's result, or None after an error."""
         try:
             return fn()
         except Exception as e:  # the studio must outlive any bad input or policy
-            msg = f"{type(e).__name__}: {e}"
-            self.errors.append(f"{what}: {msg}")
-            log.error("%s failed: %s\n%s", what, msg, traceback.format_exc())
-            self.notify(f"Could not {what}", msg, error=True)
+            log.error("%s failed: %s\n%s", what, e, traceback.format_exc())
+            self.fail(what, f"{type(e).__name__}: {e}")
             return None
 
     # --- GUI ---------------------------------------------------------------------------
@@ -265,7 +268,8 @@ class Studio:
             while self.gui_play.value and self.session is not None:
                 t0 = time.perf_counter()
                 nxt = (self.frame_index + 1) % len(self.session)
-                if self.guarded("play", lambda: self.show_frame(nxt)) is None and self.errors and self.errors[-1].startswith("play"):
+                if not self.guarded("play", lambda: self.show_frame(nxt) or True):
+                    self.gui_play.value = False
                     break
                 time.sleep(max(0.0, 1.0 / self.session.fps - (time.perf_counter() - t0)))
 
@@ -315,7 +319,7 @@ class Studio:
             if self.busy:
                 return None
             if self.observation is None:
-                self.guarded("predict", lambda: (_ for _ in ()).throw(ValueError("load a session or live frames first")))
+                self.fail("predict", "load a session or live frames first")
                 return None
             self.busy = True
             self.gui_predict.disabled = True
@@ -437,9 +441,7 @@ class Studio:
         self.session = None
         try:
             self._show_live(obs)
-        except ValueError:
-            raise
-        except Exception as e:  # a bad frame must not kill the receiver
+        except Exception as e:  # a bad frame is the sender's error (400), never the receiver's end
             raise ValueError(f"{type(e).__name__}: {e}") from None
         return frame
 
