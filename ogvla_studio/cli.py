@@ -126,6 +126,50 @@ def _cmd_studio(args: argparse.Namespace) -> int:
     return serve(args)
 
 
+def _cmd_predict(args: argparse.Namespace) -> int:
+    import numpy as np
+    from PIL import Image
+
+    from ogvla_model.policy import OGVLAPolicy, OraclePolicy
+    from ogvla_model.session import Session
+
+    session = Session(args.session)
+    obs = session.observation(args.frame)
+    after = [k for k in session.keyframes() if k.frame >= args.frame]
+    truth = after[0].keyframe if after else None
+    if args.policy == "oracle":
+        if truth is None:
+            raise ValueError(f"{args.session}: no annotated keyframe at or after frame {args.frame} for the oracle")
+        policy = OraclePolicy(lambda: truth, session.workspace)
+    else:
+        policy = OGVLAPolicy(args.policy, steps=args.steps, guidance=args.guidance, workspace=session.workspace)
+    pred = policy.predict(obs)
+    result = {"keyframe": pred.keyframe.to_json(), "confidence": pred.decoded.confidence, "odd_views": pred.decoded.odd_views,
+              "text": pred.text}
+    if truth is not None:
+        result["position_error_m"] = float(np.linalg.norm(pred.keyframe.position - truth.position))
+        result["rotation_error_deg"] = pred.keyframe.rotation_error_deg(truth)
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        for cam, img in zip(pred.views.cameras, pred.images):
+            Image.fromarray(img).save(out / f"{cam.name}_annotated.png")
+    if args.rrd:
+        import rerun as rr
+
+        from ogvla_studio.rerun_log import blueprint, log_prediction
+
+        rec = rr.RecordingStream("ogvla-predict")
+        rec.save(args.rrd, default_blueprint=blueprint(pred.views.names))
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        log_prediction(rec, obs, pred, truth)
+        rec.log("log", rr.TextLog(json.dumps(result)))
+        rec.flush()
+        rec.disconnect()
+    print(json.dumps(result, indent=2))
+    return 0
+
+
 def _cmd_train(args: argparse.Namespace) -> int:
     from ogvla_model.network.config import preset
     from ogvla_model.network.dataset import build
@@ -186,6 +230,16 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--rrd", default=None, help="write a Rerun recording here")
     ev.add_argument("--json", default=None, help="write the results as JSON here")
     ev.set_defaults(func=_cmd_eval)
+
+    pr = sub.add_parser("predict", help="one prediction on a session frame (JSON out; --rrd for a Rerun file)")
+    pr.add_argument("--session", required=True)
+    pr.add_argument("--frame", type=int, default=0)
+    pr.add_argument("--policy", default="oracle", help="'oracle' or a checkpoint folder")
+    pr.add_argument("--steps", type=int, default=20)
+    pr.add_argument("--guidance", type=float, default=7.0)
+    pr.add_argument("--out", default=None, help="write the annotated images here")
+    pr.add_argument("--rrd", default=None, help="write a Rerun recording of the prediction here")
+    pr.set_defaults(func=_cmd_predict)
 
     tr = sub.add_parser("train", help="train OG-VLA on sessions (accelerate; `accelerate launch` for several GPUs)")
     tr.add_argument("--data", nargs="+", required=True, help="session folders, or folders of sessions")

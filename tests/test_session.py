@@ -143,3 +143,17 @@ def test_cli_render_bad_session_is_a_clear_error(tmp_path):
     r = subprocess.run([sys.executable, "-m", "ogvla_studio.cli", "render", "--session", str(tmp_path), "--out", str(tmp_path / "o")],
                        capture_output=True, text=True, cwd=REPO)
     assert r.returncode == 2 and "manifest.json: missing" in r.stderr
+
+
+def test_cli_predict_logs_one_prediction_to_rerun(tmp_path):
+    import rerun.chunk as rrc
+
+    rrd = tmp_path / "p.rrd"
+    r = subprocess.run([sys.executable, "-m", "ogvla_studio.cli", "predict", "--session", str(REPO / "sessions/sample-pickup"),
+                        "--frame", "0", "--rrd", str(rrd), "--out", str(tmp_path / "img")], capture_output=True, text=True, cwd=REPO)
+    assert r.returncode == 0, r.stderr[-1500:]
+    result = json.loads(r.stdout)
+    assert result["position_error_m"] < 0.001 and result["keyframe"]["gripper_open"] is True
+    assert sorted(p.name for p in (tmp_path / "img").iterdir()) == [f"{v}_annotated.png" for v in ("front", "left", "right", "top")]
+    entities = {str(c.entity_path) for c in rrc.RrdReader(rrd).stream().to_chunks()}
+    assert {"/world/cloud", "/world/keyframe/predicted", "/world/keyframe/expert", "/views/front/annotated", "/log"} <= entities
