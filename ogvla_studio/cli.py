@@ -35,7 +35,10 @@ def _cmd_render(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from ogvla_model import benchmarks
 
-    result = getattr(benchmarks, f"bench_{args.what}")(repeats=args.repeats)
+    from . import bench as studio_bench
+
+    module = studio_bench if args.what in ("rerun", "studio") else benchmarks
+    result = getattr(module, f"bench_{args.what}")(repeats=args.repeats)
     print(json.dumps(result, indent=2))
     return 0
 
