@@ -213,13 +213,17 @@ def test_checkpoint_policy_in_the_studio(studio, tmp_path):
     from ogvla_model.network.train import new_model
 
     studio.gui_policy.value = "checkpoint"
+    studio.checkpoints_root = tmp_path
     try:
-        studio.gui_checkpoint.value = str(tmp_path / "missing")
+        studio.gui_checkpoint.value = "missing"
         n = len(studio.errors)
         assert studio.request_predict().result(timeout=30) is None
         assert "not a checkpoint folder" in studio.errors[n]
+        studio.gui_checkpoint.value = "../../etc"  # a path from the browser stays inside its root
+        assert studio.request_predict().result(timeout=30) is None
+        assert "is not a checkpoint inside" in studio.errors[n + 1]
         checkpoint.save(new_model(tiny(), ["raise the cube 10 cm above the table"]), tmp_path / "ck")
-        studio.gui_checkpoint.value = str(tmp_path / "ck")
+        studio.gui_checkpoint.value = "ck"
         studio.gui_steps.value = 2
         pred = studio.request_predict().result(timeout=120)
         assert pred is not None and pred.images.shape == (4, 64, 64, 3)

@@ -50,8 +50,11 @@ def list_sessions(root: Path) -> list[str]:
 
 class Studio:
     def __init__(self, sessions_root: str | Path = "sessions", session: str | Path | None = None,
-                 host: str = "127.0.0.1", port: int = 8080, push_port: int | None = None, checkpoint: str | None = None):
+                 host: str = "127.0.0.1", port: int = 8080, push_port: int | None = None, checkpoint: str | None = None,
+                 checkpoints_root: str | Path = "checkpoints"):
         self.root = Path(sessions_root).resolve()
+        self.checkpoints_root = Path(checkpoints_root).resolve()
+        self.cli_checkpoint = str(checkpoint) if checkpoint else None  # trusted: typed on the command line
         self.server = viser.ViserServer(host=host, port=port, verbose=False)
         self.server.scene.set_up_direction("+z")
         self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="predict")
@@ -118,7 +121,7 @@ class Studio:
             self.gui_point_size = gui.add_slider("Point size (mm)", min=1, max=10, step=0.5, initial_value=3)
         with tabs.add_tab("Predict", viser.Icon.WAND):
             self.gui_policy = gui.add_dropdown("Policy", options=["oracle", "checkpoint"], initial_value="oracle")
-            self.gui_checkpoint = gui.add_text("Checkpoint folder", initial_value="")
+            self.gui_checkpoint = gui.add_text("Checkpoint (under checkpoints/)", initial_value="")
             self.gui_instruction = gui.add_text("Instruction", initial_value="")
             self.gui_predict = gui.add_button("Predict", icon=viser.Icon.PLAYER_PLAY)
             self.gui_progress = gui.add_progress_bar(0.0, visible=False, animated=True)
@@ -295,6 +298,11 @@ class Studio:
         folder = self.gui_checkpoint.value.strip()
         if not folder:
             raise ValueError("type the checkpoint folder first")
+        if folder != self.cli_checkpoint:  # typed in a browser: it must stay inside the checkpoints root
+            path = (self.checkpoints_root / folder).resolve()
+            if not path.is_relative_to(self.checkpoints_root) or path == self.checkpoints_root:
+                raise ValueError(f"{folder!r} is not a checkpoint inside {self.checkpoints_root}")
+            folder = str(path)
         cached = getattr(self, "_ogvla", None)
         if cached is None or cached[0] != folder:
             self.notify("Loading", f"checkpoint {folder}")
@@ -457,7 +465,7 @@ class Studio:
 
 def serve(args) -> int:
     checkpoint = None if args.policy == "oracle" else args.policy
-    studio = Studio(args.sessions_root, args.session, args.host, args.port, args.push_port, checkpoint)
+    studio = Studio(args.sessions_root, args.session, args.host, args.port, args.push_port, checkpoint, args.checkpoints_root)
     print(f"ogvla-studio: open http://{args.host}:{studio.server.get_port()} (push: {studio.push.url if studio.push else 'off'})", flush=True)
     try:
         while True:
