@@ -1,6 +1,5 @@
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
 
 from ogvla_model.cloud import PointCloud, Workspace, crop, fuse, project, unproject
 from ogvla_model.frame import Frame, Observation, depth_from_units

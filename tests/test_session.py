@@ -6,9 +6,7 @@ import numpy as np
 import pytest
 
 from conftest import REPO
-from ogvla_model.cloud import Workspace
-from ogvla_model.keyframe import Keyframe
-from ogvla_model.session import AnnotatedKeyframe, Session, SessionError, SessionWriter, Trajectory
+from ogvla_model.session import Session, SessionError, SessionWriter
 from ogvla_model.synthetic import TABLE_WORKSPACE, tabletop_observation, write_pickup_session
 
 

@@ -12,7 +12,7 @@ pytest.importorskip("robosuite")
 
 from conftest import REPO
 from ogvla_model.cloud import fuse
-from ogvla_model.eval import EpisodeResult, evaluate, run_episode, summarize
+from ogvla_model.eval import EpisodeResult, run_episode, summarize
 from ogvla_model.keyframe import Keyframe
 from ogvla_model.policy import OraclePolicy
 from ogvla_model.session import Session
