@@ -174,6 +174,10 @@ class Session:
             self._trajectory = traj
         return self._trajectory
 
+    def keyframe_after(self, frame: int) -> Keyframe | None:
+        """The first annotated keyframe at or after `frame`: what a policy should predict there."""
+        return next((k.keyframe for k in self.keyframes() if k.frame >= frame), None)
+
     def keyframes(self) -> list[AnnotatedKeyframe]:
         path = self.root / "keyframes.json"
         if not path.exists():
@@ -193,6 +197,21 @@ class Session:
             except ValueError as e:
                 raise SessionError(str(e)) from None
         return out
+
+
+def is_session(path: str | os.PathLike) -> bool:
+    return (Path(path) / "manifest.json").exists()
+
+
+def find_sessions(paths: Iterable[str | os.PathLike]) -> list[Path]:
+    """Each path that is a session, and the sessions directly inside each path that is not."""
+    found: list[Path] = []
+    for p in map(Path, paths):
+        if is_session(p):
+            found.append(p)
+        elif p.is_dir():
+            found += sorted(q for q in p.iterdir() if is_session(q))
+    return found
 
 
 class SessionWriter:

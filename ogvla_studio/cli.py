@@ -138,8 +138,7 @@ def _cmd_predict(args: argparse.Namespace) -> int:
 
     session = Session(args.session)
     obs = session.observation(args.frame)
-    after = [k for k in session.keyframes() if k.frame >= args.frame]
-    truth = after[0].keyframe if after else None
+    truth = session.keyframe_after(args.frame)
     if args.policy == "oracle":
         if truth is None:
             raise ValueError(f"{args.session}: no annotated keyframe at or after frame {args.frame} for the oracle")
@@ -158,17 +157,12 @@ def _cmd_predict(args: argparse.Namespace) -> int:
         for cam, img in zip(pred.views.cameras, pred.images):
             Image.fromarray(img).save(out / f"{cam.name}_annotated.png")
     if args.rrd:
-        import rerun as rr
+        from ogvla_studio.rerun_log import RerunLogger, log_prediction
 
-        from ogvla_studio.rerun_log import blueprint, log_prediction
-
-        rec = rr.RecordingStream("ogvla-predict")
-        rec.save(args.rrd, default_blueprint=blueprint(pred.views.names))
-        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        log_prediction(rec, obs, pred, truth)
-        rec.log("log", rr.TextLog(json.dumps(result)))
-        rec.flush()
-        rec.disconnect()
+        logger = RerunLogger(args.rrd, pred.views.names, application_id="ogvla-predict")
+        log_prediction(logger.rec, obs, pred, truth)
+        logger.log_text(json.dumps(result))
+        logger.close()
     print(json.dumps(result, indent=2))
     return 0
 
@@ -178,9 +172,10 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from ogvla_model.network.dataset import build
     from ogvla_model.network.train import TrainOptions, train
 
+    from ogvla_model.session import find_sessions
+
     cfg = preset(args.preset)
-    sessions = [str(p) for d in args.data for p in (sorted(Path(d).iterdir()) if not (Path(d) / "manifest.json").exists() else [Path(d)])
-                if (Path(p) / "manifest.json").exists()]
+    sessions = find_sessions(args.data)
     if not sessions:
         raise ValueError(f"no sessions found in {args.data}")
     samples = build(sessions, cfg.image_size, cfg.codec_mode, args.augmentations, args.extra_states, args.seed)

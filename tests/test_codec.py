@@ -183,7 +183,7 @@ def test_rotation_hotspot_near_border_moves_inward_and_still_decodes(views):
     kf = Keyframe.from_euler([0.2, 0.45, 0.25], [0.0, 0.3, 0.5], True)
     drawn = encode(kf, CAMS, WS, spec)
     r = np.linalg.norm(drawn.rotation_px[0] - drawn.translation_px[0])
-    assert spec.min_rotation_radius(224) <= r < spec.rotation_radius(224)
+    assert 2 * spec.sigma(224) <= r < spec.rotation_radius(224)
     assert 0 <= drawn.rotation_px[0, 0] <= 224
     d = decode(drawn.images, CAMS, spec)
     assert angle_errors_deg(d.keyframe, kf).max() <= 2.0

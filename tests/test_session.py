@@ -155,3 +155,16 @@ def test_cli_predict_logs_one_prediction_to_rerun(tmp_path):
     assert sorted(p.name for p in (tmp_path / "img").iterdir()) == [f"{v}_annotated.png" for v in ("front", "left", "right", "top")]
     entities = {str(c.entity_path) for c in rrc.RrdReader(rrd).stream().to_chunks()}
     assert {"/world/cloud", "/world/keyframe/predicted", "/world/keyframe/expert", "/views/front/annotated", "/log"} <= entities
+
+
+def test_keyframe_after_and_find_sessions(session_dir, tmp_path):
+    from ogvla_model.session import find_sessions
+
+    s = Session(session_dir)
+    frames = [k.frame for k in s.keyframes()]  # [2, 4, 5]
+    assert s.keyframe_after(0).position.tolist() == s.keyframes()[0].keyframe.position.tolist()
+    assert s.keyframe_after(3).position.tolist() == s.keyframes()[1].keyframe.position.tolist()
+    assert s.keyframe_after(frames[-1] + 1) is None
+    (tmp_path / "not-a-session").mkdir()
+    assert find_sessions([session_dir]) == [session_dir]
+    assert find_sessions([session_dir.parent, tmp_path / "missing"]) == [session_dir]

@@ -94,52 +94,59 @@ def _block_scores(am: AxisMaps, lo: np.ndarray, size: int, combine: Combine, eps
     return out if combine == "product" else out / len(am.maps)
 
 
-def dense_scores(am: AxisMaps, combine: Combine = "product", eps: float = 1e-6) -> np.ndarray:
+def _pooled(am: AxisMaps, factor: int) -> AxisMaps:
+    """Block maxima of every map over factor x factor blocks (zero-padded to whole blocks): each
+    coarse voxel's score bounds the scores of the fine voxels inside it from above."""
+    pooled = []
+    for m in am.maps:
+        nb = -(-m.shape[0] // factor)
+        pad = np.zeros((nb * factor, nb * factor), dtype=np.float32)
+        pad[: m.shape[0], : m.shape[1]] = m
+        # rows first (contiguous, on the big array), then columns on the small one
+        pooled.append(pad.reshape(nb, factor, nb * factor).max(axis=1).reshape(nb, nb, factor).max(axis=2))
+    return AxisMaps(tuple(pooled), am.axes, VoxelGrid(am.grid.origin, am.grid.voxel * factor, -(-am.grid.n // factor)))
+
+
+def _by_bound(bound: np.ndarray, head: int):
+    """Cell indices in order of decreasing bound; only the best `head` are sorted up front, the
+    rest lazily (one or two cells usually settle the search)."""
+    top = min(len(bound), head)
+    first = np.argpartition(-bound, top - 1)[:top]
+    yield from first[np.argsort(-bound[first], kind="stable")]
+    if top < len(bound):
+        rest = np.setdiff1d(np.arange(len(bound)), first)
+        yield from rest[np.argsort(-bound[rest], kind="stable")]
+
+
+def dense_scores(am: AxisMaps, combine: Combine = "product", eps: float = 1e-3) -> np.ndarray:
     """Every voxel of the N^3 grid scored: the reference the fast search must agree with."""
     return _block_scores(am, np.zeros(3, dtype=np.int64), am.grid.n, combine, eps)
 
 
-def argmax_dense(am: AxisMaps, combine: Combine = "product", eps: float = 1e-6) -> np.ndarray:
+def argmax_dense(am: AxisMaps, combine: Combine = "product", eps: float = 1e-3) -> np.ndarray:
     s = dense_scores(am, combine, eps)
     return np.asarray(np.unravel_index(int(np.argmax(s)), s.shape))
 
 
-def argmax_voxel(am: AxisMaps, combine: Combine = "product", eps: float = 1e-6, head: int = 32) -> tuple[np.ndarray, float]:
+def argmax_voxel(am: AxisMaps, combine: Combine = "product", eps: float = 1e-3, head: int = 32) -> tuple[np.ndarray, float]:
     """Branch and bound over 8^3 cells: (best voxel index (3,), its score)."""
-    n = am.grid.n
-    nc = -(-n // CELL)
-    pooled = []
-    for m in am.maps:
-        pad = np.zeros((nc * CELL, nc * CELL), dtype=np.float32)
-        pad[: m.shape[0], : m.shape[1]] = m
-        # rows first (contiguous, on the big array), then columns on the small one
-        pooled.append(pad.reshape(nc, CELL, nc * CELL).max(axis=1).reshape(nc, nc, CELL).max(axis=2))
-    coarse = AxisMaps(tuple(pooled), am.axes, am.grid)
+    coarse = _pooled(am, CELL)
+    nc = coarse.grid.n
     bound = _block_scores(coarse, np.zeros(3, dtype=np.int64), nc, combine, eps).ravel()
-    # usually one or two cells settle it: sort the best few first, the rest only if needed
-    top = min(len(bound), head)
-    head = np.argpartition(-bound, top - 1)[:top]
-    head = head[np.argsort(-bound[head], kind="stable")]
     best_score, best_index = -np.inf, np.zeros(3, dtype=np.int64)
-    for order in (head, None):
-        if order is None:
-            if top == len(bound) or bound[head[-1]] <= best_score:
-                break
-            rest = np.setdiff1d(np.arange(len(bound)), head)
-            order = rest[np.argsort(-bound[rest], kind="stable")]
-        for cell in order:
-            if bound[cell] <= best_score:
-                break
-            lo = np.asarray(np.unravel_index(int(cell), (nc, nc, nc))) * CELL
-            s = _block_scores(am, lo, CELL, combine, eps)
-            k = int(np.argmax(s))
-            if s.flat[k] > best_score:
-                best_score = float(s.flat[k])
-                best_index = lo + np.asarray(np.unravel_index(k, s.shape))
+    for cell in _by_bound(bound, head):
+        if bound[cell] <= best_score:
+            break
+        lo = np.asarray(np.unravel_index(int(cell), (nc, nc, nc))) * CELL
+        s = _block_scores(am, lo, CELL, combine, eps)
+        k = int(np.argmax(s))
+        if s.flat[k] > best_score:
+            best_score = float(s.flat[k])
+            best_index = lo + np.asarray(np.unravel_index(k, s.shape))
     return best_index, best_score
 
 
-def refine_subvoxel(am: AxisMaps, index: np.ndarray, combine: Combine = "product", eps: float = 1e-6) -> np.ndarray:
+def refine_subvoxel(am: AxisMaps, index: np.ndarray, combine: Combine = "product", eps: float = 1e-3) -> np.ndarray:
     """Continuous voxel coordinates (3,) of the peak near `index`: a log-quadratic fit of the
     score along each axis through `index` (5 voxels, cut at the grid's edge)."""
     n = am.grid.n
@@ -156,7 +163,7 @@ def refine_subvoxel(am: AxisMaps, index: np.ndarray, combine: Combine = "product
 
 
 def argmax_point(
-    heatmaps: np.ndarray, cameras: Sequence[OrthoCamera], combine: Combine = "product", eps: float = 1e-6,
+    heatmaps: np.ndarray, cameras: Sequence[OrthoCamera], combine: Combine = "product", eps: float = 1e-3,
     search: Literal["branch_and_bound", "dense"] = "branch_and_bound",
 ) -> tuple[np.ndarray, np.ndarray]:
     """(V, H, W) translation heatmaps -> (world point (3,), integer voxel index (3,)).
@@ -167,7 +174,7 @@ def argmax_point(
 
 
 def score_volume(
-    heatmaps: np.ndarray, cameras: Sequence[OrthoCamera], resolution: int = 56, combine: Combine = "product", eps: float = 1e-6
+    heatmaps: np.ndarray, cameras: Sequence[OrthoCamera], resolution: int = 56, combine: Combine = "product", eps: float = 1e-3
 ) -> tuple[np.ndarray, VoxelGrid]:
     """A coarse (R, R, R) score volume normalised to max 1 (block maxima), for showing where the
     views agree; R must divide the view width."""
@@ -175,7 +182,6 @@ def score_volume(
     n = am.grid.n
     if n % resolution:
         raise ValueError(f"score volume resolution {resolution} must divide the view width {n}")
-    f = n // resolution
-    pooled = tuple(m.reshape(resolution, f, resolution, f).max(axis=(1, 3)) for m in am.maps)
-    s = dense_scores(AxisMaps(pooled, am.axes, am.grid), combine, eps)
-    return (s / max(float(s.max()), 1e-30)).astype(np.float32), VoxelGrid(am.grid.origin, am.grid.voxel * f, resolution)
+    coarse = _pooled(am, n // resolution)
+    s = dense_scores(coarse, combine, eps)
+    return (s / max(float(s.max()), 1e-30)).astype(np.float32), coarse.grid

@@ -9,7 +9,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
@@ -70,21 +70,15 @@ def decode(
 ) -> Decoded:
     """Decode (V, H, W, 3) uint8 annotated images drawn per `spec` on `cameras`."""
     heat = extract_heatmaps(images, cameras, spec, views_rgb)
-    out = decode_heatmaps(heat, cameras, spec, with_volume, search)
-    is_open, sure = gripper_votes(np.asarray(images), spec)
-    votes = np.where(is_open, sure, -sure)
-    gripper_open = bool(votes.sum() >= 0)
-    views = tuple(replace(v, gripper_open=bool(o)) for v, o in zip(out.views, is_open))
-    kf = Keyframe(out.keyframe.position, out.keyframe.quaternion, gripper_open)
-    return Decoded(kf, out.confidence, out.rotation_confidence, float(abs(votes.mean())), views, heat,
-                   out.voxel_index, out.score_volume, out.score_grid, out.notes)
+    return decode_heatmaps(heat, cameras, spec, with_volume, search, gripper_votes(np.asarray(images), spec))
 
 
 def decode_heatmaps(
     heatmaps: np.ndarray, cameras: Sequence[OrthoCamera], spec: CodecSpec = CodecSpec(), with_volume: bool = False,
-    search: str = "branch_and_bound",
+    search: str = "branch_and_bound", gripper: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Decoded:
-    """(V, 2, H, W) heatmaps -> Decoded (gripper left open: it is read from the images)."""
+    """(V, 2, H, W) heatmaps -> Decoded. `gripper`: per-view (is open, how sure) read from the
+    images' discs; without it the gripper decodes as open with confidence 0."""
     n, h, w = len(cameras), cameras[0].height, cameras[0].width
     if heatmaps.shape != (n, 2, h, w):
         raise ValueError(f"heatmaps have shape {heatmaps.shape}, expected ({n}, 2, {h}, {w})")
@@ -114,7 +108,9 @@ def decode_heatmaps(
         euler[axis] = _circular_mean(theta[sel], r_conf[sel] ** 2)
         axis_conf[axis] = float(np.max(r_conf[sel]))
     euler[1] = np.clip(euler[1], -np.pi / 2, np.pi / 2)  # scipy's "xyz" range for the middle angle
-    kf = Keyframe.from_euler(point, euler, True)
+    is_open, sure = gripper if gripper is not None else (np.ones(n, bool), np.zeros(n))
+    votes = np.where(is_open, sure, -sure)
+    kf = Keyframe.from_euler(point, euler, bool(votes.sum() >= 0))
 
     err = np.linalg.norm(t_peaks - reproj, axis=1)
     tol = max(2.0, sigma)
@@ -130,14 +126,14 @@ def decode_heatmaps(
             rotation_peak=(float(r_peaks[i, 0]), float(r_peaks[i, 1])),
             rotation_deg=float(np.degrees(theta[i])),
             rotation_confidence=float(r_conf[i]),
-            gripper_open=True,
+            gripper_open=bool(is_open[i]),
             consistent=bool(err[i] <= tol and t_vals[i] >= 0.2),
         )
         for i, cam in enumerate(cameras)
     )
     volume, grid = score_volume(trans, cameras, _volume_resolution(w), spec.combine, spec.eps) if with_volume else (None, None)
     present = [a for a in range(3) if any(ROTATION_AXIS_OF_VIEW[c.name] == a for c in cameras)]
-    return Decoded(kf, confidence, float(min(axis_conf[present])) if present else 0.0, 0.0, views,
+    return Decoded(kf, confidence, float(min(axis_conf[present])) if present else 0.0, float(abs(votes.mean())), views,
                    heatmaps, voxel, volume, grid, notes)
 
 

@@ -4,8 +4,8 @@ Per view: a red Gaussian at the projected position; a rotation Gaussian (yellow/
 view's axis) at `rotation_radius` from it, at angle theta = that Euler angle measured from the
 image's horizontal-right axis, counter-clockwise (image rows grow downwards); a gripper disc in the
 top-left corner. Border rule: where the rotation hotspot would leave the image (or enter the disc's
-corner), it moves inward along the same ray, down to `min_rotation_radius`; the angle, which is
-all the decoder reads, is unchanged.
+corner), it moves inward along the same ray as far as needed; the angle, which is all the
+decoder reads, is unchanged.
 """
 
 from __future__ import annotations
@@ -104,9 +104,8 @@ def encode(
     images = spec.background_uint8(views_rgb, (n, h, w, 3))
     heatmaps = np.zeros((n, 2, h, w), dtype=np.float32)
     r_px = np.zeros((n, 2))
-    disc_c, disc_r = spec.disc(w)
-    yy, xx = np.mgrid[0:h, 0:w] + 0.5
-    disc = (xx - disc_c) ** 2 + (yy - disc_c) ** 2 <= disc_r**2
+    disc = spec.disc_mask(w)
+    corner = (slice(0, disc.shape[0]), slice(0, disc.shape[1]))
     gripper = np.round(spec.palette(GRIPPER_OPEN_COLOUR if keyframe.gripper_open else GRIPPER_CLOSED_COLOUR) * 255)
     for v, cam in enumerate(cameras):
         axis = ROTATION_AXIS_OF_VIEW[cam.name]
@@ -119,5 +118,5 @@ def encode(
             patch = images[v][win].astype(np.float32)
             patch += g[..., None] * (spec.palette(colour) * 255 - patch)
             images[v][win] = np.round(patch).astype(np.uint8)
-        images[v][disc] = gripper
+        images[v][corner][disc] = gripper
     return ActionImages(images, heatmaps, t_px, r_px)

@@ -18,15 +18,19 @@ from ..ortho import OrthoCamera
 from .spec import GRIPPER_CLOSED_COLOUR, GRIPPER_OPEN_COLOUR, ROTATION_AXIS_OF_VIEW, ROTATION_COLOURS, TRANSLATION_COLOUR, CodecSpec
 
 
-def check_images(images: np.ndarray, cameras: Sequence[OrthoCamera], what: str = "annotated images") -> np.ndarray:
+TRUNCATE = 2.5  # Gaussian filters stop at 2.5 sigma
+WINDOW = np.arange(-2, 3)  # samples of a sub-pixel fit
+
+
+def check_images(images: np.ndarray, cameras: Sequence[OrthoCamera]) -> np.ndarray:
     images = np.asarray(images)
     n, h, w = len(cameras), cameras[0].height, cameras[0].width
     if images.shape != (n, h, w, 3):
         raise ValueError(
-            f"{what} have shape {images.shape}, expected ({n}, {h}, {w}, 3) for views {[c.name for c in cameras]}"
+            f"annotated images have shape {images.shape}, expected ({n}, {h}, {w}, 3) for views {[c.name for c in cameras]}"
         )
     if images.dtype != np.uint8:
-        raise ValueError(f"{what} must be uint8, got {images.dtype}")
+        raise ValueError(f"annotated images must be uint8, got {images.dtype}")
     return images
 
 
@@ -74,7 +78,7 @@ def extract_heatmaps(
             return np.ascontiguousarray(np.moveaxis(x, -1, 0)).astype(np.float32) * scale
 
         heat[:, 0], heat[:, 1] = unmix(planes(images), planes(bg), t_col.reshape(3, 1, 1, 1), r_col.T[:, :, None, None])
-    corner = int(np.ceil(spec.disc(w)[0] + spec.disc(w)[1] + 1))
+    corner = spec.disc_mask(w).shape[0] + 1  # +1: blur spreads the disc by a pixel
     heat[:, :, :corner, :corner] = 0.0  # the gripper disc is not a hotspot
     return heat
 
@@ -94,9 +98,6 @@ def _template_energy(h: int, w: int, sigma: float) -> np.ndarray:
     e = (e * unit).astype(np.float32)
     e.flags.writeable = False
     return e
-
-
-TRUNCATE = 2.5
 
 
 def matched_filter(heatmaps: np.ndarray, sigma_px: float) -> np.ndarray:
@@ -149,7 +150,7 @@ def log_quadratic_vertex(values: np.ndarray, valid: np.ndarray, offsets: np.ndar
     y = np.log(np.maximum(values, 1e-12))
     w = valid.astype(np.float64)
     X = np.stack([np.ones_like(x) * w, x * w, x * x * w], axis=-1)  # (K, M, 3)
-    A = np.einsum("kmi,kmj->kij", X, X * 1.0)
+    A = np.einsum("kmi,kmj->kij", X, X)
     bvec = np.einsum("kmi,km->ki", X, y * w)
     ok = np.abs(np.linalg.det(A)) > 1e-9
     coef = np.zeros_like(bvec)
@@ -158,9 +159,6 @@ def log_quadratic_vertex(values: np.ndarray, valid: np.ndarray, offsets: np.ndar
     with np.errstate(divide="ignore", invalid="ignore"):
         off = np.where(c2 < -1e-9, -c1 / (2 * c2), 0.0)
     return np.clip(off, -1.0, 1.0)
-
-
-WINDOW = np.arange(-2, 3)
 
 
 def peaks_2d(maps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -198,11 +196,8 @@ def bilinear(maps: np.ndarray, uv: np.ndarray) -> np.ndarray:
 
 def gripper_votes(images: np.ndarray, spec: CodecSpec) -> tuple[np.ndarray, np.ndarray]:
     """Per view: is the corner disc the 'open' colour, and how sure (0 = halfway, 1 = exact colour)."""
-    n, h, w = images.shape[:3]
-    c, r = spec.disc(w)
-    size = int(np.ceil(c + r))
-    yy, xx = np.mgrid[0:size, 0:size] + 0.5
-    inner = (xx - c) ** 2 + (yy - c) ** 2 <= (0.7 * r) ** 2
+    inner = spec.disc_mask(images.shape[2], shrink=0.7)  # away from the disc's anti-aliased rim
+    size = inner.shape[0]
     mean = images[:, :size, :size][:, inner].astype(np.float32).mean(1) / 255.0  # (V, 3)
     d_open = np.linalg.norm(mean - spec.palette(GRIPPER_OPEN_COLOUR), axis=1)
     d_closed = np.linalg.norm(mean - spec.palette(GRIPPER_CLOSED_COLOUR), axis=1)

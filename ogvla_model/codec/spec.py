@@ -56,14 +56,17 @@ class CodecSpec:
     def rotation_radius(self, width: int) -> float:
         return self.rotation_radius_224 * self.scale(width)
 
-    def min_rotation_radius(self, width: int) -> float:
-        """Near a border the rotation hotspot moves inward down to this radius (see docs/CODEC.md)."""
-        return 2.0 * self.sigma(width)
-
     def disc(self, width: int) -> tuple[float, float]:
         """(centre, radius) of the gripper disc; the centre is at (c, c) in (col, row)."""
         r = self.disc_radius_224 * self.scale(width)
         return r + self.disc_margin_224 * self.scale(width), r
+
+    def disc_mask(self, width: int, shrink: float = 1.0) -> np.ndarray:
+        """Boolean mask of the gripper disc (radius x `shrink`) over the top-left square that holds it."""
+        c, r = self.disc(width)
+        size = int(np.ceil(c + r))
+        yy, xx = np.mgrid[0:size, 0:size] + 0.5
+        return (xx - c) ** 2 + (yy - c) ** 2 <= (shrink * r) ** 2
 
     def reserved_corner(self, width: int) -> float:
         """Side of the top-left square that belongs to the gripper disc; hotspots keep out of it."""
@@ -79,15 +82,8 @@ class CodecSpec:
         """The scene behind the annotations as a fresh uint8 array (what the encoder draws on)."""
         if self.mode == "black":
             return np.zeros(shape, dtype=np.uint8)
-        self._check_views(rgb, shape)
-        return (rgb.astype(np.uint16) * 127 // 255).astype(np.uint8) if self.mode == "faded" else rgb.copy()
-
-    def _check_views(self, rgb: np.ndarray | None, shape: tuple[int, ...]) -> None:
         if rgb is None:
             raise ValueError(f"codec mode '{self.mode}' needs the rendered views (the scene behind the hotspots)")
         if rgb.shape != tuple(shape):
             raise ValueError(f"rendered views have shape {rgb.shape}, expected {tuple(shape)}")
-
-    def background(self, rgb: np.ndarray | None, shape: tuple[int, ...]) -> np.ndarray:
-        """The scene behind the annotations, float in [0, 1]: black, the view, or the view in [0, 127]."""
-        return self.background_uint8(rgb, shape).astype(np.float32) * np.float32(1 / 255)
+        return (rgb.astype(np.uint16) * 127 // 255).astype(np.uint8) if self.mode == "faded" else rgb.copy()

@@ -70,7 +70,7 @@ def train(samples: Samples, out: str | Path, cfg: OGVLAConfig | None = None, opt
                initial=start, total=options.steps)
     t0 = time.perf_counter()
     for step in bar:
-        idx = rng.choice(len(samples), size=min(options.batch_size, len(samples)), replace=len(samples) < options.batch_size)
+        idx = rng.choice(len(samples), size=options.batch_size, replace=len(samples) < options.batch_size)
         batch = core.make_batch(samples.views[idx], [samples.instructions[i] for i in idx], samples.targets[idx],
                                 [samples.steps[i] for i in idx]).to(acc.device)
         losses = model(batch, generator=gen)

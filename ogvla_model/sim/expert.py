@@ -36,27 +36,18 @@ class PickupExpert:
         self.down = Rotation.from_quat(s.eef_quaternion)  # robosuite's home pose points down
         self.rest_height = float(s.object_position[2])
 
-    def plan(self) -> list[Keyframe]:
-        s = self.source.state()
-        rot = grasp_rotation(s, self.down).as_quat()
-        cube = s.object_position
-        return [
-            Keyframe(cube + [0, 0, PRE_GRASP_HEIGHT], rot, True, False),
-            Keyframe(cube, rot, False, False),
-            Keyframe(cube + [0, 0, self.source.goal], rot, False, True),
-        ]
-
     def holding(self, s: SimState) -> bool:
         return s.gripper_closed and np.linalg.norm(s.eef_position - s.object_position) < 0.03
 
     def next_keyframe(self) -> Keyframe:
         s = self.source.state()
-        pre, grasp, lift = self.plan()
-        if self.holding(s):
-            return Keyframe([s.object_position[0], s.object_position[1], self.rest_height + self.source.goal],
-                            lift.quaternion, False, True)
+        rot = grasp_rotation(s, self.down).as_quat()
+        cube = s.object_position
+        if self.holding(s):  # lift: the goal height above where the cube rested
+            return Keyframe([cube[0], cube[1], self.rest_height + self.source.goal], rot, False, True)
+        pre = Keyframe(cube + [0, 0, PRE_GRASP_HEIGHT], rot, True, False)
         if np.linalg.norm(s.eef_position - pre.position) < 0.02 and not s.gripper_closed:
-            return grasp
+            return Keyframe(cube, rot, False, False)  # grasp
         return pre
 
     def success(self, states: list[SimState]) -> bool:

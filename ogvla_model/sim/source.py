@@ -53,10 +53,8 @@ class SimState:
     eef_position: np.ndarray
     eef_quaternion: np.ndarray  # xyzw
     gripper_closed: bool  # the commanded state
-    gripper_opening: float  # finger gap in metres
     object_position: np.ndarray  # the cube's centre, or the door handle's grasp site
     object_quaternion: np.ndarray  # xyzw
-    table_height: float
     articulation: float = 0.0  # the door's hinge angle (radians)
     handle_angle: float = 0.0  # the door handle's (latch) angle (radians)
 
@@ -115,34 +113,31 @@ class SimSource:
         self.control_freq = control_freq
         self.gripper_closed = False
         self.goal = 0.0
-        self.split = "train"
         self.steps = 0
+        m = self.env.sim.model  # the object's own look, restored after a novel_object episode
+        self._object_geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] == self._object_body_id()]
+        self._object_look = (m.geom_matid[self._object_geoms].copy(), m.geom_rgba[self._object_geoms].copy())
 
     # --- episode -------------------------------------------------------------------------
     def camera_names_available(self) -> list[str]:
         m = self.env.sim.model
         return [m.camera_id2name(i) for i in range(m.ncam)]
 
-    def reset(self, seed: int, split: str = "train", goal: float | None = None) -> Observation:
+    def reset(self, seed: int, split: str = "train", goal: float | None = None) -> None:
+        """A new episode; `observation()` then renders its first frame."""
         goals = self.task.goal_values(split)
         rng = np.random.default_rng(seed)
         self.goal = float(goal if goal is not None else goals[rng.integers(len(goals))])
-        self.split = split
         np.random.seed(seed % (2**32))  # robosuite's placement sampler draws from numpy's global RNG
         self.env.reset()
-        if split == "novel_object":
-            self._recolour_object((0.1, 0.3, 0.9, 1.0))
+        m = self.env.sim.model
+        matid, rgba = self._object_look
+        if split == "novel_object":  # the held-out look: the object in plain blue
+            matid, rgba = np.full_like(matid, -1), np.tile([0.1, 0.3, 0.9, 1.0], (len(rgba), 1))
+        m.geom_matid[self._object_geoms], m.geom_rgba[self._object_geoms] = matid, rgba
+        self.env.sim.forward()
         self.gripper_closed = False
         self.steps = 0
-        return self.observation()
-
-    def _recolour_object(self, rgba) -> None:
-        m = self.env.sim.model
-        for gid in range(m.ngeom):
-            if m.geom_bodyid[gid] == self._object_body_id():
-                m.geom_matid[gid] = -1
-                m.geom_rgba[gid] = rgba
-        self.env.sim.forward()
 
     def _object_body_id(self) -> int:
         if self.is_door:
@@ -196,8 +191,6 @@ class SimSource:
         data = self.env.sim.data
         site = robot.eef_site_id["right"]
         q = Rotation.from_matrix(data.site_xmat[site].reshape(3, 3)).as_quat()
-        fingers = robot.gripper["right"]
-        qpos = data.qpos[[self.env.sim.model.get_joint_qpos_addr(j) for j in fingers.joints]]
         bid = self._object_body_id()
         obj_q = data.body_xquat[bid]  # wxyz
         obj_pos, hinge, latch = np.array(data.body_xpos[bid]), 0.0, 0.0
@@ -205,11 +198,8 @@ class SimSource:
             obj_pos = np.array(data.site_xpos[self.env.door_handle_site_id])
             hinge = float(data.qpos[self.env.hinge_qpos_addr])
             latch = float(data.qpos[self.env.handle_qpos_addr])
-        return SimState(
-            np.array(data.site_xpos[site]), q, self.gripper_closed, float(np.sum(np.abs(qpos))),
-            obj_pos, np.array([obj_q[1], obj_q[2], obj_q[3], obj_q[0]]),
-            float(self.env.model.mujoco_arena.table_offset[2]), hinge, latch,
-        )
+        return SimState(np.array(data.site_xpos[site]), q, self.gripper_closed, obj_pos,
+                        np.array([obj_q[1], obj_q[2], obj_q[3], obj_q[0]]), hinge, latch)
 
     def joint_frame(self, joint: str) -> tuple[np.ndarray, np.ndarray]:
         """World anchor and unit axis of one of the object's joints (e.g. the door's hinge)."""

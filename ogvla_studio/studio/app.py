@@ -30,7 +30,7 @@ from ogvla_model.keyframe import Keyframe
 from ogvla_model.ortho import canonical_views
 from ogvla_model.policy import OraclePolicy, Prediction
 from ogvla_model.render import OrthoViews, render_views
-from ogvla_model.session import Session, SessionWriter
+from ogvla_model.session import Session, SessionWriter, find_sessions
 
 from . import drawing
 
@@ -42,10 +42,6 @@ VIEW_RESOLUTION = 224
 def wxyz(R: np.ndarray) -> np.ndarray:
     q = Rotation.from_matrix(R).as_quat()
     return np.array([q[3], q[0], q[1], q[2]])
-
-
-def list_sessions(root: Path) -> list[str]:
-    return sorted(p.name for p in root.iterdir() if (p / "manifest.json").exists()) if root.is_dir() else []
 
 
 class Studio:
@@ -113,7 +109,7 @@ class Studio:
         gui = self.server.gui
         tabs = gui.add_tab_group()
         with tabs.add_tab("Scene", viser.Icon.CUBE):
-            self.gui_session = gui.add_dropdown("Session", options=list_sessions(self.root) or ["(none)"])
+            self.gui_session = gui.add_dropdown("Session", options=[p.name for p in find_sessions([self.root])] or ["(none)"])
             self.gui_frame = gui.add_slider("Frame", min=0, max=1, step=1, initial_value=0)
             self.gui_play = gui.add_checkbox("Play", initial_value=False)
             self.gui_info = gui.add_markdown("No scene loaded.")
@@ -189,8 +185,7 @@ class Studio:
         if self.session is None:
             raise ValueError("no session is open")
         obs = self.session.observation(index)
-        kfs = [k for k in self.session.keyframes() if k.frame >= index]
-        truth = kfs[0].keyframe if kfs else None
+        truth = self.session.keyframe_after(index)
         with self._lock:
             self.frame_index = index
             if int(self.gui_frame.value) != index:
@@ -288,7 +283,9 @@ class Studio:
             return self._checkpoint_policy()
         if name != "oracle":
             raise ValueError(f"unknown policy {name!r}")
-        truth = self._oracle_target()
+        truth = self.truth  # the session's next keyframe, or the simulator expert's
+        if truth is None:
+            raise ValueError("the oracle needs a ground-truth keyframe: this frame has none after it")
         return OraclePolicy(lambda: truth, self.workspace, self.codec_spec(), VIEW_RESOLUTION,
                             noise=float(self.gui_noise.value) / 255)
 
@@ -313,13 +310,6 @@ class Studio:
         policy.workspace, policy.steps, policy.guidance = self.workspace, int(self.gui_steps.value), float(self.gui_guidance.value)
         policy.spec = CodecSpec(mode=policy.cfg.codec_mode, combine=spec.combine, eps=spec.eps)
         return policy
-
-    def _oracle_target(self) -> Keyframe:
-        if self.sim is not None and self.session is None:
-            return self.sim[1].next_keyframe()
-        if self.truth is None:
-            raise ValueError("the oracle needs a ground-truth keyframe: this frame has none after it")
-        return self.truth
 
     def request_predict(self) -> Future | None:
         """Start a prediction off the UI thread; a click while one runs is ignored (no queue)."""
@@ -404,35 +394,39 @@ class Studio:
         source.reset(int(self.gui_seed.value), "novel_pose")
         self.sim = (source, make_expert(source))
         self.session = None
-        self._show_live(source.observation())
+        self._show_sim()
 
     def sim_step(self, steps: int = 10) -> None:
         from ogvla_model.sim.executor import hold
 
-        if self.sim is None or self.sim[1] is None:
-            raise ValueError("reset the simulator first")
-        hold(self.sim[0], steps)
-        self._show_live(self.sim[0].observation())
+        hold(self._live_sim()[0], steps)
+        self._show_sim()
 
     def sim_execute(self) -> None:
         from ogvla_model.sim.executor import execute
 
-        if self.sim is None or self.sim[1] is None:
-            raise ValueError("reset the simulator first")
+        source, _ = self._live_sim()
         if self.prediction is None:
             raise ValueError("press Predict first")
-        result = execute(self.sim[0], self.prediction.keyframe)
-        self.notify("Executed", result.reason)
-        self._show_live(self.sim[0].observation())
+        self.notify("Executed", execute(source, self.prediction.keyframe).reason)
+        self._show_sim()
 
-    def _show_live(self, obs: Observation) -> None:
+    def _live_sim(self):
+        if self.sim is None or self.sim[1] is None:
+            raise ValueError("reset the simulator first")
+        return self.sim
+
+    def _show_sim(self) -> None:
+        source, expert = self._live_sim()
+        self._show_live(source.observation(), expert.next_keyframe())
+
+    def _show_live(self, obs: Observation, truth: Keyframe | None) -> None:
         if self.gui_record.value:
             if self.live_writer is None:
                 name = time.strftime("live-%Y%m%d-%H%M%S")
                 self.live_writer = SessionWriter(self.root / name, obs.camera_names, self.workspace_for_live(),
                                                  fps=10.0, instruction=obs.instruction, source="studio live stream")
             self.live_writer.append(obs)
-        truth = self.sim[1].next_keyframe() if self.sim and self.sim[1] and self.session is None else None
         self.show_observation(obs, self.workspace_for_live(), truth, f"live frame at t = {obs.timestamp:.2f} s")
 
     def workspace_for_live(self) -> Workspace:
@@ -448,7 +442,7 @@ class Studio:
             frame = self.pushed
         self.session = None
         try:
-            self._show_live(obs)
+            self._show_live(obs, None)  # another process's frame: no ground truth here
         except Exception as e:  # a bad frame is the sender's error (400), never the receiver's end
             raise ValueError(f"{type(e).__name__}: {e}") from None
         return frame
