@@ -148,7 +148,8 @@ class Session:
                 depth = depth_from_units(depth, scale, where=f"camera '{cam}'")
                 frames.append(Frame(cam, rgb, depth, K, T))
             except ValueError as e:
-                raise SessionError(f"{path}: frame {index}: {e}") from None
+                hint = " — declare it as the manifest.json field 'depth_scale_m'" if scale is None and "scale" in str(e) else ""
+                raise SessionError(f"{path}: frame {index}: {e}{hint}") from None
         ts = float(data["timestamp"]) if "timestamp" in data else index / self.fps
         state = {}
         traj = self.trajectory

@@ -75,19 +75,19 @@ def _cmd_record(args: argparse.Namespace) -> int:
 
 
 def _make_policy(name: str, resolution: int, steps: int = 20, guidance: float = 7.0):
-    from ogvla_model.policy import OGVLAPolicy, OraclePolicy
+    from ogvla_model.policy import OraclePolicy
+
+    from .policies import learned_policy
 
     if name == "oracle":
         return lambda source, expert: OraclePolicy(expert.next_keyframe, source.workspace, resolution=resolution)
-    if Path(name).is_dir():
-        policy = OGVLAPolicy(name, steps=steps, guidance=guidance)  # load once, reuse per episode
+    policy = learned_policy(name, steps, guidance)  # load (or connect) once, reuse per episode
 
-        def make(source, expert):
-            policy.workspace = source.workspace
-            return policy
+    def make(source, expert):
+        policy.workspace = source.workspace
+        return policy
 
-        return make
-    raise ValueError(f"unknown policy {name!r}; valid: 'oracle' or a checkpoint folder")
+    return make
 
 
 def _cmd_eval(args: argparse.Namespace) -> int:
@@ -124,17 +124,33 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 def _cmd_studio(args: argparse.Namespace) -> int:
     from ogvla_studio.studio.app import serve
 
-    if args.policy != "oracle" and not Path(args.policy).is_dir():
-        raise ValueError(f"unknown policy {args.policy!r}; valid: 'oracle' or a checkpoint folder")
+    from .policies import VALID, is_remote
+
+    if args.policy not in ("oracle", "demo") and not is_remote(args.policy) and not Path(args.policy).is_dir():
+        raise ValueError(f"unknown policy {args.policy!r}; valid: {VALID}")
     return serve(args)
+
+
+def _cmd_serve(args: argparse.Namespace) -> int:
+    from .server import serve
+
+    return serve(args)
+
+
+def _cmd_annotate(args: argparse.Namespace) -> int:
+    from ogvla_studio.studio.app import annotate
+
+    return annotate(args)
 
 
 def _cmd_predict(args: argparse.Namespace) -> int:
     import numpy as np
     from PIL import Image
 
-    from ogvla_model.policy import OGVLAPolicy, OraclePolicy
+    from ogvla_model.policy import OraclePolicy
     from ogvla_model.session import Session
+
+    from .policies import learned_policy
 
     session = Session(args.session)
     obs = session.observation(args.frame)
@@ -144,7 +160,7 @@ def _cmd_predict(args: argparse.Namespace) -> int:
             raise ValueError(f"{args.session}: no annotated keyframe at or after frame {args.frame} for the oracle")
         policy = OraclePolicy(lambda: truth, session.workspace)
     else:
-        policy = OGVLAPolicy(args.policy, steps=args.steps, guidance=args.guidance, workspace=session.workspace)
+        policy = learned_policy(args.policy, args.steps, args.guidance, session.workspace)
     pred = policy.predict(obs)
     result = {"keyframe": pred.keyframe.to_json(), "confidence": pred.decoded.confidence, "odd_views": pred.decoded.odd_views,
               "text": pred.text}
@@ -169,21 +185,62 @@ def _cmd_predict(args: argparse.Namespace) -> int:
 
 def _cmd_train(args: argparse.Namespace) -> int:
     from ogvla_model.network.config import preset
-    from ogvla_model.network.dataset import build
+    from ogvla_model.network.dataset import Samples, build, is_samples
     from ogvla_model.network.train import TrainOptions, train
-
     from ogvla_model.session import find_sessions
 
     cfg = preset(args.preset)
-    sessions = find_sessions(args.data)
-    if not sessions:
-        raise ValueError(f"no sessions found in {args.data}")
-    samples = build(sessions, cfg.image_size, cfg.codec_mode, args.augmentations, args.extra_states, args.seed)
-    print(f"{len(samples)} samples from {len(sessions)} sessions")
+    exported = [Samples.load(p) for p in args.data if is_samples(p)]  # `ogvla-studio export --format training`
+    sessions = find_sessions([p for p in args.data if not is_samples(p)])
+    if not sessions and not exported:
+        raise ValueError(f"no sessions or exported training datasets found in {args.data}")
+    parts = exported + ([build(sessions, cfg.image_size, cfg.codec_mode, args.augmentations, args.extra_states, args.seed)]
+                        if sessions else [])
+    samples = Samples.concatenate(parts)
+    if samples.views.shape[2] != cfg.image_size:
+        raise ValueError(f"the data has {samples.views.shape[2]} px views; the {args.preset} preset needs {cfg.image_size} px "
+                         f"(export with --image-size {cfg.image_size})")
+    print(f"{len(samples)} samples from {len(sessions)} sessions and {len(exported)} exported datasets")
     opts = TrainOptions(steps=args.steps, batch_size=args.batch_size, lr=args.lr, save_every=args.save_every, seed=args.seed)
     result = train(samples, args.out, cfg, opts, resume=args.resume)
     last = result["history"][-1] if result["history"] else {}
     print(f"wrote {args.out} after {args.steps} steps; last loss {last.get('loss', float('nan')):.4f}")
+    return 0
+
+
+def _cmd_import(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from .datasets.folder_import import import_folder
+
+    with tqdm(desc=f"import {Path(args.dump).name}", unit="frame") as bar:
+        def progress(done: int, total: int) -> None:
+            bar.total = total
+            bar.update(done - bar.n)
+
+        result = import_folder(args.dump, args.out, args.depth_scale_m, progress)
+    for message in result.skipped:
+        print(f"skipped: {message}", file=sys.stderr)
+    print(f"wrote {result.session} ({result.frames} frames, {len(result.skipped)} skipped)")
+    return 0
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from ogvla_model.session import find_sessions
+
+    sessions = find_sessions(args.session)
+    if not sessions:
+        raise ValueError(f"no sessions found in {args.session}")
+    if args.format == "lerobot":
+        from .datasets.lerobot_export import export_lerobot
+
+        result = export_lerobot(sessions, args.out)
+    else:
+        from .datasets.training_export import export_training
+
+        result = export_training(sessions, args.out, args.image_size, augmentations=args.augmentations,
+                                 extra_fraction=args.extra_states, seed=args.seed)
+    print(json.dumps(result, indent=2))
     return 0
 
 
@@ -217,7 +274,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev = sub.add_parser("eval", help="closed-loop evaluation in the simulator")
     ev.add_argument("--task", default="pickup")
     ev.add_argument("--split", nargs="+", default=["novel_pose"])
-    ev.add_argument("--policy", default="oracle")
+    ev.add_argument("--policy", default="oracle", help="'oracle', 'demo', a checkpoint folder or a model server URL")
     ev.add_argument("--episodes", type=int, default=20)
     ev.add_argument("--runs", type=int, default=1, help="independent runs (seeds seed..seed+runs-1); std is over runs")
     ev.add_argument("--seed", type=int, default=0)
@@ -232,7 +289,7 @@ def build_parser() -> argparse.ArgumentParser:
     pr = sub.add_parser("predict", help="one prediction on a session frame (JSON out; --rrd for a Rerun file)")
     pr.add_argument("--session", required=True)
     pr.add_argument("--frame", type=int, default=0)
-    pr.add_argument("--policy", default="oracle", help="'oracle' or a checkpoint folder")
+    pr.add_argument("--policy", default="oracle", help="'oracle', 'demo', a checkpoint folder or a model server URL")
     pr.add_argument("--steps", type=int, default=20)
     pr.add_argument("--guidance", type=float, default=7.0)
     pr.add_argument("--out", default=None, help="write the annotated images here")
@@ -240,7 +297,8 @@ def build_parser() -> argparse.ArgumentParser:
     pr.set_defaults(func=_cmd_predict)
 
     tr = sub.add_parser("train", help="train OG-VLA on sessions (accelerate; `accelerate launch` for several GPUs)")
-    tr.add_argument("--data", nargs="+", required=True, help="session folders, or folders of sessions")
+    tr.add_argument("--data", nargs="+", required=True,
+                    help="session folders, folders of sessions, or datasets from `export --format training`")
     tr.add_argument("--preset", default="tiny", choices=["tiny", "paper"])
     tr.add_argument("--steps", type=int, default=1000)
     tr.add_argument("--out", required=True, help="checkpoint folder (rewritten at every save)")
@@ -256,12 +314,43 @@ def build_parser() -> argparse.ArgumentParser:
     st = sub.add_parser("studio", help="the browser workbench (viser)")
     st.add_argument("--session", default=None, help="session folder to open")
     st.add_argument("--sessions-root", default="sessions", help="folder the session picker lists")
-    st.add_argument("--policy", default="oracle", help="'oracle' or a checkpoint folder")
+    st.add_argument("--policy", default="oracle", help="'oracle', 'demo', a checkpoint folder or a model server URL")
     st.add_argument("--checkpoints-root", default="checkpoints", help="folder whose checkpoints the browser may choose")
     st.add_argument("--host", default="127.0.0.1", help="bind address (default: this machine only)")
     st.add_argument("--port", type=int, default=8080)
     st.add_argument("--push-port", type=int, default=None, help="accept pushed observations on this port (POST /push)")
     st.set_defaults(func=_cmd_studio)
+
+    sv = sub.add_parser("serve", help="serve a checkpoint's predictions over gradio (for RemotePolicy)")
+    sv.add_argument("--checkpoint", default="checkpoints/demo", help="checkpoint folder (default: the shipped demo)")
+    sv.add_argument("--host", default="127.0.0.1", help="bind address (default: this machine only)")
+    sv.add_argument("--port", type=int, default=7860)
+    sv.add_argument("--steps", type=int, default=20, help="diffusion steps")
+    sv.add_argument("--guidance", type=float, default=7.0)
+    sv.add_argument("--seed", type=int, default=0, help="the sampler's seed (the same for every request)")
+    sv.set_defaults(func=_cmd_serve)
+
+    an = sub.add_parser("annotate", help="the studio in annotation mode on one recording")
+    an.add_argument("session", help="session folder (a recording with trajectory.npz)")
+    an.add_argument("--host", default="127.0.0.1", help="bind address (default: this machine only)")
+    an.add_argument("--port", type=int, default=8080)
+    an.set_defaults(func=_cmd_annotate)
+
+    im = sub.add_parser("import", help="import a real-robot folder dump (RGB + uint16 depth PNGs, cameras.json, poses.csv)")
+    im.add_argument("dump", help="the folder (layout: docs/DATASETS.md)")
+    im.add_argument("--out", required=True, help="the session folder to write")
+    im.add_argument("--depth-scale-m", type=float, default=None, help="metres per depth unit, if cameras.json lacks it")
+    im.set_defaults(func=_cmd_import)
+
+    ex = sub.add_parser("export", help="export annotated sessions as a training dataset or a LeRobot v3 dataset")
+    ex.add_argument("session", nargs="+", help="session folders, or folders of sessions")
+    ex.add_argument("--format", choices=["training", "lerobot"], required=True)
+    ex.add_argument("--out", required=True, help="a new folder")
+    ex.add_argument("--image-size", type=int, default=64, help="training: view size (the tiny preset's 64)")
+    ex.add_argument("--augmentations", type=int, default=10, help="training: SE(3) augmentations per keyframe")
+    ex.add_argument("--extra-states", type=float, default=0.0, help="training: also the first fraction of each motion (paper: 0.2)")
+    ex.add_argument("--seed", type=int, default=0)
+    ex.set_defaults(func=_cmd_export)
 
     s = sub.add_parser("synth", help="write a synthetic tabletop pickup session (no simulator needed)")
     s.add_argument("--out", required=True)

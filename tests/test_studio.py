@@ -113,7 +113,7 @@ def test_several_clients_see_the_same_frame(browser, studio):
     b, _ = open_page(browser, studio)
     studio.gui_frame.value = 30  # as the slider does
     for page in (a, b):
-        page.get_by_text("frame 30/70").first.wait_for(timeout=10_000)
+        page.get_by_text(f"frame 30/{len(studio.session) - 1}").first.wait_for(timeout=10_000)
     assert studio.frame_index == 30 and len(studio.server.get_clients()) >= 2
     studio.gui_frame.value = 0
     a.close()

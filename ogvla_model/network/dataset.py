@@ -5,6 +5,8 @@ the rendered views and the codec's annotated target images for the moved keyfram
 
 from __future__ import annotations
 
+import json
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable
@@ -12,11 +14,15 @@ from typing import Iterable
 import numpy as np
 from tqdm import tqdm
 
+from .. import atomic
 from ..cloud import fuse
 from ..codec import CodecSpec, augment, encode
 from ..ortho import canonical_views
 from ..render import render_views
 from ..session import Session
+
+
+SAMPLES_FILE, DATASET_FILE = "samples.npz", "dataset.json"
 
 
 @dataclass
@@ -28,6 +34,39 @@ class Samples:
 
     def __len__(self) -> int:
         return len(self.views)
+
+    def save(self, folder: str | Path, info: dict | None = None) -> None:
+        """folder/samples.npz (arrays) + folder/dataset.json (instructions, steps, how it was built)."""
+        folder = Path(folder)
+        atomic.write_npz(folder / SAMPLES_FILE, {"views": self.views, "targets": self.targets,
+                                                  "steps": np.asarray(self.steps, np.int64)})
+        atomic.write_json(folder / DATASET_FILE, {"format": "ogvla-samples", "version": 1, "samples": len(self),
+                                                  "instructions": self.instructions, **(info or {})})
+
+    @classmethod
+    def load(cls, folder: str | Path) -> "Samples":
+        folder = Path(folder)
+        try:
+            meta = json.loads((folder / DATASET_FILE).read_text())
+            with np.load(folder / SAMPLES_FILE, allow_pickle=False) as z:
+                views, targets, steps = z["views"], z["targets"], z["steps"]
+        except (OSError, ValueError, KeyError, zipfile.BadZipFile) as e:
+            raise ValueError(f"{folder}: not a readable training dataset ({type(e).__name__}: {e})") from None
+        ins = meta.get("instructions")
+        if not isinstance(ins, list) or not (len(ins) == len(views) == len(targets) == len(steps)):
+            raise ValueError(f"{folder / DATASET_FILE}: field 'instructions' must list one instruction per sample")
+        if views.shape != targets.shape or views.ndim != 5 or views.dtype != np.uint8:
+            raise ValueError(f"{folder / SAMPLES_FILE}: 'views' and 'targets' must be matching (S, V, H, W, 3) uint8 arrays")
+        return cls(views, targets, [str(i) for i in ins], steps.tolist())
+
+    @classmethod
+    def concatenate(cls, parts: list["Samples"]) -> "Samples":
+        return cls(np.concatenate([p.views for p in parts]), np.concatenate([p.targets for p in parts]),
+                   [i for p in parts for i in p.instructions], [s for p in parts for s in p.steps])
+
+
+def is_samples(folder: str | Path) -> bool:
+    return (Path(folder) / SAMPLES_FILE).exists()
 
 
 def sample_frames(keyframe_frames: list[int], extra_fraction: float = 0.0) -> list[tuple[int, int]]:

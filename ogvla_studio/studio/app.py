@@ -32,7 +32,9 @@ from ogvla_model.policy import OraclePolicy, Prediction
 from ogvla_model.render import OrthoViews, render_views
 from ogvla_model.session import Session, SessionWriter, find_sessions
 
+from ..policies import is_remote, learned_policy
 from . import drawing
+from .annotate import AnnotatePanel
 
 log = logging.getLogger("ogvla.studio")
 MAX_POINTS = 300_000
@@ -46,11 +48,12 @@ def wxyz(R: np.ndarray) -> np.ndarray:
 
 class Studio:
     def __init__(self, sessions_root: str | Path = "sessions", session: str | Path | None = None,
-                 host: str = "127.0.0.1", port: int = 8080, push_port: int | None = None, checkpoint: str | None = None,
+                 host: str = "127.0.0.1", port: int = 8080, push_port: int | None = None, policy: str = "oracle",
                  checkpoints_root: str | Path = "checkpoints"):
         self.root = Path(sessions_root).resolve()
         self.checkpoints_root = Path(checkpoints_root).resolve()
-        self.cli_checkpoint = str(checkpoint) if checkpoint else None  # trusted: typed on the command line
+        # 'demo', a URL or a folder given on the command line is trusted; a folder typed in the browser is not
+        self.cli_checkpoint = None if policy in ("oracle", "demo") or is_remote(policy) else str(policy)
         self.server = viser.ViserServer(host=host, port=port, verbose=False)
         self.server.scene.set_up_direction("+z")
         self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="predict")
@@ -77,8 +80,11 @@ class Studio:
 
             self.push = PushReceiver(host, push_port, self.receive_push)
             self.gui_push_info.content = f"Push frames to `{self.push.url}` (see `ogvla_studio.connect`)."
-        if checkpoint:
-            self.gui_policy.value, self.gui_checkpoint.value = "checkpoint", str(checkpoint)
+        if policy == "demo" or is_remote(policy):
+            self.gui_policy.value = "demo" if policy == "demo" else "remote"
+            self.gui_remote.value = policy if is_remote(policy) else ""
+        elif self.cli_checkpoint:
+            self.gui_policy.value, self.gui_checkpoint.value = "checkpoint", self.cli_checkpoint
         if session is not None:
             self.guarded("open session", lambda: self.load_session(session))
 
@@ -116,8 +122,9 @@ class Studio:
             self.gui_show_cams = gui.add_checkbox("Camera frustums", initial_value=True)
             self.gui_point_size = gui.add_slider("Point size (mm)", min=1, max=10, step=0.5, initial_value=3)
         with tabs.add_tab("Predict", viser.Icon.WAND):
-            self.gui_policy = gui.add_dropdown("Policy", options=["oracle", "checkpoint"], initial_value="oracle")
+            self.gui_policy = gui.add_dropdown("Policy", options=["oracle", "demo", "checkpoint", "remote"], initial_value="oracle")
             self.gui_checkpoint = gui.add_text("Checkpoint (under checkpoints/)", initial_value="")
+            self.gui_remote = gui.add_text("Model server URL (remote)", initial_value="http://127.0.0.1:7860")
             self.gui_instruction = gui.add_text("Instruction", initial_value="")
             self.gui_predict = gui.add_button("Predict", icon=viser.Icon.PLAYER_PLAY)
             self.gui_progress = gui.add_progress_bar(0.0, visible=False, animated=True)
@@ -140,6 +147,8 @@ class Studio:
             self.gui_execute = gui.add_button("Execute prediction")
             self.gui_record = gui.add_checkbox("Record live frames", initial_value=False)
             self.gui_push_info = gui.add_markdown("Push receiver off (start with --push-port).")
+        with tabs.add_tab("Annotate", viser.Icon.PENCIL):
+            self.annotate = AnnotatePanel(self, gui)
         with gui.add_folder("Views", expand_by_default=True):
             blank = np.zeros((2 * VIEW_RESOLUTION + 6, 2 * VIEW_RESOLUTION + 6, 3), np.uint8)
             self.gui_views = gui.add_image(blank, label="orthographic inputs (front top / left right)", format="png")
@@ -179,7 +188,10 @@ class Studio:
                 self.gui_session.value = path.name
             self.gui_frame.max = max(len(session) - 1, 1)
             self.gui_instruction.value = session.instruction
-        self.show_frame(0)
+        self.annotate.attach(session)
+        usable = np.flatnonzero(self.annotate.report.valid)
+        if self.annotate.report.images_ok and len(usable):
+            self.show_frame(int(usable[0]))
 
     def show_frame(self, index: int) -> None:
         if self.session is None:
@@ -192,6 +204,7 @@ class Studio:
                 self.gui_frame.value = index
         self.show_observation(obs, self.session.workspace, truth,
                               f"**{self.session.name}** frame {index}/{len(self.session) - 1}")
+        self.annotate.on_frame(index)
 
     def show_observation(self, obs: Observation, workspace: Workspace, truth: Keyframe | None, title: str) -> None:
         """Fuse, render and send: the cloud, the cameras, the workspace and the four views."""
@@ -279,8 +292,8 @@ class Studio:
 
     def make_policy(self):
         name = self.gui_policy.value
-        if name == "checkpoint":
-            return self._checkpoint_policy()
+        if name in ("checkpoint", "demo", "remote"):
+            return self._learned_policy(name)
         if name != "oracle":
             raise ValueError(f"unknown policy {name!r}")
         truth = self.truth  # the session's next keyframe, or the simulator expert's
@@ -289,26 +302,38 @@ class Studio:
         return OraclePolicy(lambda: truth, self.workspace, self.codec_spec(), VIEW_RESOLUTION,
                             noise=float(self.gui_noise.value) / 255)
 
-    def _checkpoint_policy(self):
-        from ogvla_model.policy import OGVLAPolicy
-
-        folder = self.gui_checkpoint.value.strip()
-        if not folder:
-            raise ValueError("type the checkpoint folder first")
-        if folder != self.cli_checkpoint:  # typed in a browser: it must stay inside the checkpoints root
-            path = (self.checkpoints_root / folder).resolve()
-            if not path.is_relative_to(self.checkpoints_root) or path == self.checkpoints_root:
-                raise ValueError(f"{folder!r} is not a checkpoint inside {self.checkpoints_root}")
-            folder = str(path)
-        cached = getattr(self, "_ogvla", None)
-        if cached is None or cached[0] != folder:
-            self.notify("Loading", f"checkpoint {folder}")
-            cached = (folder, OGVLAPolicy(folder))
-            self._ogvla = cached
+    def _learned_policy(self, kind: str):
+        """The demo checkpoint, a checkpoint folder, or a model server; loaded once and cached."""
+        if kind == "demo":
+            name = "demo"
+        elif kind == "remote":
+            name = self.gui_remote.value.strip()
+            if not is_remote(name):
+                raise ValueError(f"the model server URL must start with http:// or https://, got {name!r}")
+        else:
+            name = self.gui_checkpoint.value.strip()
+            if not name:
+                raise ValueError("type the checkpoint folder first")
+            if name != self.cli_checkpoint:  # typed in a browser: it must stay inside the checkpoints root
+                path = (self.checkpoints_root / name).resolve()
+                if not path.is_relative_to(self.checkpoints_root) or path == self.checkpoints_root:
+                    raise ValueError(f"{name!r} is not a checkpoint inside {self.checkpoints_root}")
+                if not path.is_dir():
+                    raise ValueError(f"{name!r} is not a checkpoint folder inside {self.checkpoints_root}")
+                name = str(path)
+        cached = getattr(self, "_learned", None)
+        if cached is None or cached[0] != name:
+            self.notify("Loading", f"policy {name}")
+            cached = (name, learned_policy(name))
+            self._learned = cached
         policy = cached[1]
         spec = self.codec_spec()
-        policy.workspace, policy.steps, policy.guidance = self.workspace, int(self.gui_steps.value), float(self.gui_guidance.value)
-        policy.spec = CodecSpec(mode=policy.cfg.codec_mode, combine=spec.combine, eps=spec.eps)
+        policy.workspace = self.workspace
+        if kind == "remote":
+            policy.combine, policy.eps = spec.combine, spec.eps
+        else:
+            policy.steps, policy.guidance = int(self.gui_steps.value), float(self.gui_guidance.value)
+            policy.spec = CodecSpec(mode=policy.cfg.codec_mode, combine=spec.combine, eps=spec.eps)
         return policy
 
     def request_predict(self) -> Future | None:
@@ -449,6 +474,7 @@ class Studio:
 
     def close(self) -> None:
         self.gui_play.value = False
+        self.annotate.close()
         if self.push is not None:
             self.push.stop()
         self._worker.shutdown(wait=False, cancel_futures=True)
@@ -457,13 +483,27 @@ class Studio:
             self.sim[0].close()
 
 
-def serve(args) -> int:
-    checkpoint = None if args.policy == "oracle" else args.policy
-    studio = Studio(args.sessions_root, args.session, args.host, args.port, args.push_port, checkpoint, args.checkpoints_root)
-    print(f"ogvla-studio: open http://{args.host}:{studio.server.get_port()} (push: {studio.push.url if studio.push else 'off'})", flush=True)
+def annotate(args) -> int:
+    """`ogvla-studio annotate SESSION`: the studio on one recording; its siblings fill the picker."""
+    session = Path(args.session).resolve()
+    studio = Studio(session.parent, session, args.host, args.port)
+    if studio.session is None:
+        studio.close()
+        raise ValueError(f"{session}: could not open it ({'; '.join(studio.errors)})")
+    print(f"ogvla-studio: annotate {session.name} at http://{args.host}:{studio.server.get_port()} (the Annotate tab)", flush=True)
+    return _wait(studio)
+
+
+def _wait(studio: "Studio") -> int:
     try:
         while True:
             time.sleep(3600)
     except KeyboardInterrupt:
         studio.close()
     return 0
+
+
+def serve(args) -> int:
+    studio = Studio(args.sessions_root, args.session, args.host, args.port, args.push_port, args.policy, args.checkpoints_root)
+    print(f"ogvla-studio: open http://{args.host}:{studio.server.get_port()} (push: {studio.push.url if studio.push else 'off'})", flush=True)
+    return _wait(studio)

@@ -77,3 +77,27 @@ def box_edges(workspace: Workspace) -> np.ndarray:
     corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
     pairs = [(a, b) for a in range(8) for b in range(a + 1, 8) if bin(a ^ b).count("1") == 1]
     return np.stack([corners[[a, b]] for a, b in pairs])
+
+
+def timeline(speed: np.ndarray, gripper_open: np.ndarray, valid: np.ndarray, suggestions: Sequence[int],
+             keyframes: Sequence[int], current: int, selected: int | None = None, width: int = 640,
+             height: int = 72) -> np.ndarray:
+    """A recording's timeline as an RGB strip: the arm's speed (grey curve), the gripper (green band
+    open, red closed), unusable frames (dark red), suggestions (yellow ticks), keyframes (cyan; the
+    selected one white) and the current frame (a white cursor)."""
+    n = len(speed)
+    img = np.full((height, width, 3), 30, np.uint8)
+    col = np.minimum((np.arange(width) * n) // width, n - 1)  # the frame under each pixel column
+    band = height - 10
+    img[band:] = np.where(gripper_open[col][:, None], (40, 160, 70), (170, 50, 50))[None]
+    img[:band, ~valid[col]] = (90, 20, 20)
+    s = np.nan_to_num(speed / max(float(np.nanmax(speed)) if np.isfinite(speed).any() else 1.0, 1e-9))
+    rows = np.clip(((1 - s[col]) * (band - 4)).astype(int) + 2, 0, band - 1)
+    img[rows, np.arange(width)] = (170, 170, 170)
+    x = lambda f: int((f + 0.5) * width / n)
+    for f in suggestions:
+        img[: band // 3, max(x(f) - 1, 0) : x(f) + 2] = (240, 200, 0)
+    for f in keyframes:
+        img[band // 3 : band, max(x(f) - 1, 0) : x(f) + 2] = (255, 255, 255) if f == selected else (0, 200, 255)
+    img[:, max(x(current) - 1, 0) : x(current) + 1] = (255, 255, 255)
+    return img
