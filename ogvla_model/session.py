@@ -176,8 +176,9 @@ class Session:
         return self._trajectory
 
     def keyframe_after(self, frame: int) -> Keyframe | None:
-        """The first annotated keyframe at or after `frame`: what a policy should predict there."""
-        return next((k.keyframe for k in self.keyframes() if k.frame >= frame), None)
+        """The first annotated keyframe after `frame`: what a policy should predict there (at a
+        keyframe's own frame the arm has reached it, and the next one is the target)."""
+        return next((k.keyframe for k in self.keyframes() if k.frame > frame), None)
 
     def keyframes(self) -> list[AnnotatedKeyframe]:
         path = self.root / "keyframes.json"

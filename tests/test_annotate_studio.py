@@ -9,8 +9,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from conftest import REPO
-from test_studio import browser, free_port, open_page  # noqa: F401  (browser is a fixture)
+from conftest import REPO, free_port, open_page
 
 
 @pytest.fixture
@@ -70,7 +69,7 @@ def test_gizmo_drag_saves_the_pose_through_viser_callbacks(annotating):
     assert studio.errors == []
 
 
-def test_browser_click_marks_a_keyframe_that_persists_and_the_other_tab_is_told(browser, annotating):  # noqa: F811
+def test_browser_click_marks_a_keyframe_that_persists_and_the_other_tab_is_told(browser, annotating):
     studio, path = annotating
     page, hosts = open_page(browser, studio)
     other, _ = open_page(browser, studio)

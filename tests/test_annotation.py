@@ -266,3 +266,10 @@ def test_annotation_json_errors_name_the_field(recording):
     (recording / "keyframes.json").write_text('{"keyframes": [{"frame": 1}]}')
     with pytest.raises(SessionError, match=r"keyframes\[0\]: missing field"):
         AnnotationStore(recording)
+
+
+def test_annotate_command_names_a_bad_session(tmp_path):
+    from ogvla_studio.cli import main
+
+    (tmp_path / "empty").mkdir()
+    assert main(["annotate", str(tmp_path / "empty"), "--port", "0"]) == 2

@@ -1,15 +1,12 @@
 """The model server on localhost (gradio on a real socket) and RemotePolicy against it."""
 
-import threading
-import time
 import urllib.request
 
 import numpy as np
 import pytest
 
-from conftest import REPO
+from conftest import REPO, free_port
 from ogvla_model.session import Session
-from test_studio import free_port
 
 SAMPLE = REPO / "sessions/sample-pickup"
 
@@ -86,7 +83,7 @@ def test_malformed_uploads_are_refused_and_the_server_keeps_serving(server, tmp_
         call(wrong)
     big = tmp_path / "big.npz"
     big.write_bytes(np.random.default_rng(0).bytes(5_000_000))
-    with pytest.raises(Exception):
+    with pytest.raises(Exception, match="(?i)size|large|limit"):
         call(big)
     good = tmp_path / "good.npz"
     good.write_bytes(encode_observation(obs))
@@ -111,3 +108,22 @@ def test_eval_takes_a_model_server_url(server):
     assert isinstance(policy, RemotePolicy) and policy.workspace is Source.workspace
     with pytest.raises(RemotePolicyError, match="cannot reach"):
         RemotePolicy(f"http://127.0.0.1:{free_port()}/")
+
+
+def test_the_studio_predicts_through_a_model_server(server, tmp_path):
+    import shutil
+
+    from ogvla_studio.studio.app import Studio
+
+    url, _ = server
+    shutil.copytree(SAMPLE, tmp_path / "s")
+    studio = Studio(tmp_path, tmp_path / "s", port=free_port(), policy=url)
+    try:
+        assert studio.gui_policy.value == "remote" and studio.gui_remote.value == url
+        pred = studio.request_predict().result(timeout=120)
+        assert pred is not None and pred.images.shape == (4, 64, 64, 3) and "Predicted" in studio.gui_result.content
+        studio.gui_remote.value = "file:///etc/passwd"
+        assert studio.request_predict().result(timeout=30) is None
+        assert "must start with http://" in studio.errors[-1]
+    finally:
+        studio.close()

@@ -164,7 +164,8 @@ def test_keyframe_after_and_find_sessions(session_dir, tmp_path):
     frames = [k.frame for k in s.keyframes()]  # [2, 4, 5]
     assert s.keyframe_after(0).position.tolist() == s.keyframes()[0].keyframe.position.tolist()
     assert s.keyframe_after(3).position.tolist() == s.keyframes()[1].keyframe.position.tolist()
-    assert s.keyframe_after(frames[-1] + 1) is None
+    assert s.keyframe_after(frames[0]).position.tolist() == s.keyframes()[1].keyframe.position.tolist()
+    assert s.keyframe_after(frames[-1]) is None
     (tmp_path / "not-a-session").mkdir()
     assert find_sessions([session_dir]) == [session_dir]
     assert find_sessions([session_dir.parent, tmp_path / "missing"]) == [session_dir]

@@ -167,6 +167,12 @@ def test_recorder_writes_a_session_the_reader_loads(tmp_path):
     obs = s[kfs[1].frame]
     assert obs.frame("birdview").depth.dtype == np.float32 and "cm above the table" in obs.instruction
     assert s.manifest["source"].startswith("robosuite:Lift")
+    # the demonstrator rests at each keyframe, where the annotator's suggestions land
+    from ogvla_studio.annotation import check_recording, suggest_keyframes
+
+    report = check_recording(s)
+    suggested = suggest_keyframes(traj, report.timestamps, report.valid)
+    assert len(suggested) == 3 and all(abs(a - k.frame) <= 2 for a, k in zip(suggested, kfs)), (suggested, kfs)
 
 
 def test_eval_cli_writes_json_and_a_rerun_file_that_reads_back(tmp_path):

@@ -12,7 +12,6 @@ annotated frames. Frames a recording check marks invalid are left out.
 
 from __future__ import annotations
 
-import json
 import shutil
 import tempfile
 from pathlib import Path

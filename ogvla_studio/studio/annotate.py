@@ -15,7 +15,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import viser
-from scipy.spatial.transform import Rotation
 
 from ogvla_model.codec import CodecSpec, check_encodable, encode
 from ogvla_model.keyframe import Keyframe
