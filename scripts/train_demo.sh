@@ -18,5 +18,6 @@ $BIN/ogvla-studio train --data "$OUT/data" --preset tiny --steps "$STEPS" --batc
 $BIN/ogvla-studio eval --task pickup --split novel_pose novel_state --policy "$OUT/checkpoint" --episodes 20 --seed 0 \
     --json "$OUT/eval.json"
 mkdir -p "$DEST"
-cp "$OUT/checkpoint"/{config.json,tokenizer.json,model.safetensors,trainer.json} "$OUT/eval.json" "$DEST/"
+cp "$OUT/checkpoint"/{config.json,tokenizer.json,model.safetensors,trainer.json} "$DEST/"
+$BIN/python scripts/demo_results.py "$DEST" "$OUT/eval.json"
 echo "wrote $DEST ($(du -sh "$DEST" | cut -f1))"

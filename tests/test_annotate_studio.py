@@ -102,3 +102,21 @@ def test_a_revision_saved_elsewhere_is_picked_up_and_announced(annotating):
     studio.annotate.delete_selected()
     assert [k["frame"] for k in saved(path)["keyframes"]] == [69]
     assert saved(path)["revision"] == 3
+
+
+def test_a_recording_with_fewer_poses_than_frames_still_annotates(annotating):
+    from ogvla_model.session import Session, Trajectory, write_trajectory
+
+    studio, _ = annotating
+    short = studio.root / "short"
+    shutil.copytree(REPO / "sessions/sample-pickup", short)
+    t = Session(short).trajectory
+    write_trajectory(short, Trajectory(t.position[:80], t.quaternion[:80], t.gripper_open[:80]))
+    studio.load_session(short)
+    panel = studio.annotate
+    assert "80 poses for 104 frames" in panel.gui_status.content
+    assert panel.suggestions[:2] == [40, 69] and max(panel.suggestions) < 80
+    panel.go_to(100)  # past the poses: shown, but no keyframe can go there
+    with pytest.raises(ValueError, match="not usable"):
+        panel.add_here()
+    assert studio.errors == []

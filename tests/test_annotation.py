@@ -260,6 +260,14 @@ def test_training_export_is_what_train_reads(tmp_path):
     (out / "dataset.json").write_text("{}")
     with pytest.raises(ValueError, match="dataset.json: field 'instructions'"):
         Samples.load(out)
+    bare = tmp_path / "bare"
+    shutil.copytree(SAMPLE, bare)
+    (bare / "keyframes.json").unlink()
+    from ogvla_studio.datasets.training_export import export_training
+
+    with pytest.raises(ValueError, match="no annotated keyframes to export"):
+        export_training([bare], tmp_path / "nothing")
+    assert not (tmp_path / "nothing").exists()
 
 
 def test_annotation_json_errors_name_the_field(recording):

@@ -29,27 +29,28 @@ def suggest_keyframes(trajectory: Trajectory, timestamps: np.ndarray, valid: np.
                       speed: float = 0.012, angular_speed: float = 0.06, min_rest: int = 4,
                       gripper_wait: float = 2.0, same_place: tuple[float, float] = (0.02, 5.0)) -> list[int]:
     """Frame indices, ascending. Invalid frames are never suggested and split rests."""
-    n = len(trajectory)
+    n = min(len(trajectory), len(timestamps), len(trajectory) if valid is None else len(valid))
     valid = np.ones(n, bool) if valid is None else np.asarray(valid, bool)[:n]
     t = np.asarray(timestamps, np.float64)[:n]
     if n < 2 or valid.sum() < 2:
         return []
-    q = trajectory.quaternion / np.linalg.norm(trajectory.quaternion, axis=1, keepdims=True).clip(1e-9)
+    position, gripper = trajectory.position[:n], trajectory.gripper_open[:n]
+    q = trajectory.quaternion[:n] / np.linalg.norm(trajectory.quaternion[:n], axis=1, keepdims=True).clip(1e-9)
     dt = np.diff(t)
     ok = valid[1:] & valid[:-1] & (dt > 0)
     dt = np.where(ok, dt, 1.0)
-    v = np.linalg.norm(np.diff(trajectory.position, axis=0), axis=1) / dt
+    v = np.linalg.norm(np.diff(position, axis=0), axis=1) / dt
     w = (Rotation.from_quat(q[1:]).inv() * Rotation.from_quat(q[:-1])).magnitude() / dt
     slow = ok & (v < speed) & (w < angular_speed)  # the motion from frame i to i + 1
     at_rest = np.r_[slow[0], slow] & valid  # reached by slow motion (frame 0: leaves slowly)
     rests = [(a, b) for a, b in _runs(at_rest) if b - a + 1 >= min_rest and a > 0]
-    changes = np.flatnonzero(ok & (trajectory.gripper_open[1:] != trajectory.gripper_open[:-1])) + 1
+    changes = np.flatnonzero(ok & (gripper[1:] != gripper[:-1])) + 1
     rot = Rotation.from_quat(q)
     merged: list[tuple[int, int]] = []
     for a, b in rests:
         if merged:
             pa, pb = merged[-1]
-            near = (np.linalg.norm(trajectory.position[b] - trajectory.position[pb]) < same_place[0]
+            near = (np.linalg.norm(position[b] - position[pb]) < same_place[0]
                     and np.degrees((rot[pb].inv() * rot[b]).magnitude()) < same_place[1])
             if near and not ((changes > pb) & (changes <= b)).any():
                 merged[-1] = (pa, b)

@@ -44,7 +44,7 @@ class AnnotatePanel:
         self.frame = 0
         self.selected: int | None = None
         self.gizmo = None
-        self._speed = np.zeros(1)
+        self._speed, self._gripper = np.zeros(1), np.ones(1, bool)  # per frame, for the timeline
         self._stop = threading.Event()
         self.gui_status = gui.add_markdown("Open a recording (a session with trajectory.npz) to annotate it.")
         self.gui_timeline = gui.add_image(np.zeros((72, 640, 3), np.uint8), label="timeline: grey speed, band gripper "
@@ -100,13 +100,14 @@ class AnnotatePanel:
             self.session, self.report = session, report
             self.store = AnnotationStore(session.root, default_instruction=session.instruction)
             self.suggestions = suggest_keyframes(traj, report.timestamps, report.valid) if traj is not None else []
-            if traj is not None:
-                t = np.nan_to_num(report.timestamps, nan=0.0)
-                dt = np.maximum(np.diff(t), 1e-6)
-                self._speed = np.r_[0.0, np.linalg.norm(np.diff(traj.position, axis=0), axis=1) / dt]
-                self._speed[~report.valid] = np.nan
-            else:
-                self._speed = np.zeros(len(session))
+            n = len(session)
+            self._speed, self._gripper = np.zeros(n), np.ones(n, bool)
+            if traj is not None:  # poses may be fewer than frames (the check reports it)
+                m = min(len(traj), n)
+                dt = np.maximum(np.diff(np.nan_to_num(report.timestamps[:m], nan=0.0)), 1e-6)
+                self._speed[1:m] = np.linalg.norm(np.diff(traj.position[:m], axis=0), axis=1) / dt
+                self._gripper[:m] = traj.gripper_open[:m]
+            self._speed[~report.valid] = np.nan
             self.gui_frame.max = max(len(session) - 1, 1)
             self.selected = None
             self._draw_trajectory()
@@ -302,9 +303,7 @@ class AnnotatePanel:
         self.gui_suggest_info.content = (f"Suggested frames: {self.suggestions or 'none'}; pending: {pending or 'none'}; "
                                          f"rejected: {sorted(ann.rejected) or 'none'}")
         self.gui_undo.disabled, self.gui_redo.disabled = not self.store.can_undo, not self.store.can_redo
-        traj = self.session.trajectory
-        gripper = traj.gripper_open if traj is not None else np.ones(len(self.session), bool)
-        self.gui_timeline.image = drawing.timeline(self._speed, gripper, self.report.valid, self.suggestions,
+        self.gui_timeline.image = drawing.timeline(self._speed, self._gripper, self.report.valid, self.suggestions,
                                                    ann.frames, self.frame, self.selected)
         sel = ann.at(self.selected) if self.selected is not None else None
         if sel is not None:
