@@ -10,7 +10,7 @@ setup:
 	@bash scripts/bootstrap.sh
 
 studio: setup
-	$(BIN)/ogvla-studio studio --session sessions/sample-pickup --policy oracle --port $(or $(PORT),8080) --push-port $(or $(PUSH_PORT),8081)
+	$(BIN)/ogvla-studio studio --session sessions/sample-pickup --policy demo --port $(or $(PORT),8080) --push-port $(or $(PUSH_PORT),8081)
 
 test: setup
 	$(BIN)/python -m pytest -q
