@@ -157,7 +157,7 @@ def _cmd_predict(args: argparse.Namespace) -> int:
     truth = session.keyframe_after(args.frame)
     if args.policy == "oracle":
         if truth is None:
-            raise ValueError(f"{args.session}: no annotated keyframe at or after frame {args.frame} for the oracle")
+            raise ValueError(f"{args.session}: no annotated keyframe after frame {args.frame} for the oracle")
         policy = OraclePolicy(lambda: truth, session.workspace)
     else:
         policy = learned_policy(args.policy, args.steps, args.guidance, session.workspace)
@@ -322,7 +322,7 @@ def build_parser() -> argparse.ArgumentParser:
     st.set_defaults(func=_cmd_studio)
 
     sv = sub.add_parser("serve", help="serve a checkpoint's predictions over gradio (for RemotePolicy)")
-    sv.add_argument("--checkpoint", default="checkpoints/demo", help="checkpoint folder (default: the shipped demo)")
+    sv.add_argument("--checkpoint", default="demo", help="checkpoint folder, or 'demo' (the shipped one, the default)")
     sv.add_argument("--host", default="127.0.0.1", help="bind address (default: this machine only)")
     sv.add_argument("--port", type=int, default=7860)
     sv.add_argument("--steps", type=int, default=20, help="diffusion steps")

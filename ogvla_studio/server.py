@@ -84,9 +84,12 @@ def build_app(policy, max_bytes: int = MAX_PUSH_BYTES, default_workspace: Worksp
 
 
 def serve(args) -> int:
-    from ogvla_model.policy import OGVLAPolicy
+    from .policies import is_remote, learned_policy
 
-    policy = OGVLAPolicy(args.checkpoint, steps=args.steps, guidance=args.guidance, seed=args.seed)
+    if is_remote(args.checkpoint):
+        raise ValueError(f"--checkpoint must be a checkpoint folder or 'demo', got the URL {args.checkpoint!r}")
+    policy = learned_policy(args.checkpoint, args.steps, args.guidance)
+    policy.seed = args.seed
     app = build_app(policy)
     print(f"ogvla-studio serve: {args.checkpoint} at http://{args.host}:{args.port}", flush=True)
     app.queue().launch(server_name=args.host, server_port=args.port, max_file_size=MAX_PUSH_BYTES, show_error=True,

@@ -238,6 +238,8 @@ def test_lerobot_export_reads_back_through_rerun(tmp_path):
     kfs = Session(SAMPLE).keyframes()
     first = next(i for i, e in enumerate(data["episode_index"]) if e == 0)
     assert np.allclose(data["action"][first][:3], kfs[0].keyframe.position, atol=1e-6)
+    at_kf = first + kfs[0].frame  # at a keyframe the action is the next one
+    assert np.allclose(data["action"][at_kf][:3], kfs[1].keyframe.position, atol=1e-6) and data["is_keyframe"][at_kf] == 1
     assert sum(data["is_keyframe"][:n]) == len(kfs)
     assert main(["export", str(SAMPLE), "--format", "lerobot", "--out", str(out)]) == 2  # never over an export
 

@@ -145,21 +145,18 @@ class AnnotationStore:
         return notice
 
     def undo(self) -> ConflictNotice | None:
-        if not self._undo:
-            raise ValueError("nothing to undo")
-        previous = self._undo.pop()
-        notice = self._save(previous)
-        self._redo.append(self.current)
-        self.current = previous
-        return notice
+        return self._travel(self._undo, self._redo, "undo")
 
     def redo(self) -> ConflictNotice | None:
-        if not self._redo:
-            raise ValueError("nothing to redo")
-        nxt = self._redo.pop()
-        notice = self._save(nxt)
-        self._undo.append(self.current)
-        self.current = nxt
+        return self._travel(self._redo, self._undo, "redo")
+
+    def _travel(self, source: list[Annotation], dest: list[Annotation], what: str) -> ConflictNotice | None:
+        """Undo or redo: save the state on top of `source` (popped only once saved)."""
+        if not source:
+            raise ValueError(f"nothing to {what}")
+        notice = self._save(source[-1])
+        dest.append(self.current)
+        self.current = source.pop()
         return notice
 
     def poll(self) -> ConflictNotice | None:

@@ -108,7 +108,8 @@ def _write(sessions: list[Session], root: Path, cams: list[str], fps: float, rob
         n = len(frames)
         kf_frames = np.array([k.frame for k in kfs])
         kf_vec = np.array([[*k.keyframe.position, *k.keyframe.quaternion, float(k.keyframe.gripper_open)] for k in kfs])
-        heading = np.minimum(np.searchsorted(kf_frames, frames), len(kfs) - 1)  # the keyframe at or after each frame
+        # the next keyframe after each frame (at a keyframe the arm is there: the one after is next)
+        heading = np.minimum(np.searchsorted(kf_frames, frames, side="right"), len(kfs) - 1)
         state = np.concatenate([traj.position[frames], traj.quaternion[frames], traj.gripper_open[frames, None]], 1)
         videos = {c: [] for c in cams}
         for f in frames:
