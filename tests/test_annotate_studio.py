@@ -78,7 +78,7 @@ def test_browser_click_marks_a_keyframe_that_persists_and_the_other_tab_is_told(
     assert wait_for(lambda: path.exists() and [k["frame"] for k in saved(path)["keyframes"]] == [0])
     kf = saved(path)["keyframes"][0]
     assert np.allclose(kf["position"], studio.session.trajectory.position[0])
-    assert "Saved revision 1" in studio.annotate.gui_saved.content
+    assert wait_for(lambda: "Saved revision 1" in studio.annotate.gui_saved.content)
     other.get_by_text("Annotation changed").first.wait_for(timeout=10_000)  # the other tab hears of it
     page.get_by_role("button", name="Accept all suggestions").click()
     assert wait_for(lambda: [k["frame"] for k in saved(path)["keyframes"]] == [0, 40, 69, 103])

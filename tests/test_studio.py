@@ -72,11 +72,11 @@ def test_a_bad_session_shows_a_notification_and_the_server_lives_on(browser, stu
 def test_several_clients_see_the_same_frame(browser, studio):
     a, _ = open_page(browser, studio)
     b, _ = open_page(browser, studio)
-    studio.gui_frame.value = 30  # as the slider does
+    studio.show_frame(30)  # what moving the slider does
     for page in (a, b):
         page.get_by_text(f"frame 30/{len(studio.session) - 1}").first.wait_for(timeout=10_000)
-    assert studio.frame_index == 30 and len(studio.server.get_clients()) >= 2
-    studio.gui_frame.value = 0
+    assert studio.frame_index == 30 and int(studio.gui_frame.value) == 30 and len(studio.server.get_clients()) >= 2
+    studio.show_frame(0)
     a.close()
     b.close()
 

@@ -136,9 +136,11 @@ class AnnotatePanel:
         self.frame = frame
         if int(self.gui_frame.value) != frame:
             self.gui_frame.value = frame
-        if self.store.current.at(frame) is not None:
+        if self.store.current.at(frame) is not None and self.selected != frame:
             self.selected = frame
-        self._refresh()
+            self._refresh()
+        else:  # scrubbing: only what depends on the frame (cheap enough for playback)
+            self._refresh_frame()
 
     # --- edits (each commits: saved at once) ----------------------------------------------
     def accept_all(self, client=None) -> None:
@@ -258,9 +260,9 @@ class AnnotatePanel:
 
     def _apply(self, notice, what: str, client) -> None:
         """After a commit, undo or redo: redraw, tell the other tabs, report a conflict."""
-        self._refresh()
         rev = self.store.revision
         self.gui_saved.content = f"Saved revision {rev}: {what}."
+        self._refresh()
         for c in list(self.server.get_clients().values()):
             if client is None or c.client_id != client.client_id:
                 try:
@@ -289,6 +291,7 @@ class AnnotatePanel:
 
     # --- drawing -------------------------------------------------------------------------
     def _refresh(self) -> None:
+        """After an edit, a new selection or a reload: everything."""
         ann = self.store.current
         if self.selected is not None and ann.at(self.selected) is None:
             self.selected = None
@@ -303,8 +306,6 @@ class AnnotatePanel:
         self.gui_suggest_info.content = (f"Suggested frames: {self.suggestions or 'none'}; pending: {pending or 'none'}; "
                                          f"rejected: {sorted(ann.rejected) or 'none'}")
         self.gui_undo.disabled, self.gui_redo.disabled = not self.store.can_undo, not self.store.can_redo
-        self.gui_timeline.image = drawing.timeline(self._speed, self._gripper, self.report.valid, self.suggestions,
-                                                   ann.frames, self.frame, self.selected)
         sel = ann.at(self.selected) if self.selected is not None else None
         if sel is not None:
             kf = sel.keyframe
@@ -312,13 +313,22 @@ class AnnotatePanel:
             self.gui_pose.content = (f"Frame {sel.frame}: position {np.round(kf.position, 3).tolist()} m, euler "
                                      f"{np.round(np.degrees(kf.euler), 1).tolist()}°, gripper {'open' if kf.gripper_open else 'closed'}")
             self._place_gizmo(kf)
-            self.show_hotspots(kf)
         else:
-            self.gui_pose.content = f"Frame {self.frame}: no keyframe selected."
+            self.gui_pose.content = "No keyframe selected."
             if self.gizmo is not None:
                 self.gizmo.remove()
                 self.gizmo = None
         self._draw_keyframes(ann)
+        self._refresh_frame()
+
+    def _refresh_frame(self) -> None:
+        """The timeline's cursor and the selected keyframe's hotspots on this frame's views."""
+        ann = self.store.current
+        self.gui_timeline.image = drawing.timeline(self._speed, self._gripper, self.report.valid, self.suggestions,
+                                                   ann.frames, self.frame, self.selected)
+        sel = ann.at(self.selected) if self.selected is not None else None
+        if sel is not None:
+            self.show_hotspots(sel.keyframe)
 
     def _place_gizmo(self, kf: Keyframe) -> None:
         if self.gizmo is None:

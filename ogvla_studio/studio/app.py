@@ -157,7 +157,9 @@ class Studio:
             self.gui_diag = gui.add_markdown("")
 
         self.gui_session.on_update(lambda _: self.guarded("open session", lambda: self.open_session_by_name(self.gui_session.value)))
-        self.gui_frame.on_update(lambda _: self.guarded("show frame", lambda: self.show_frame(int(self.gui_frame.value))))
+        # a browser's move only: show_frame sets the slider itself, which must not render the frame again
+        self.gui_frame.on_update(lambda e: self.guarded("show frame", lambda: self.show_frame(int(self.gui_frame.value)))
+                                 if e.client is not None else None)
         self.gui_predict.on_click(lambda _: self.request_predict())
         self.gui_reset.on_click(lambda _: self.guarded("reset the simulator", self.sim_reset))
         self.gui_step.on_click(lambda _: self.guarded("step the simulator", self.sim_step))
