@@ -147,3 +147,17 @@ def format_table(rows: list[dict]) -> str:
 
 def to_json(results: list[EpisodeResult]) -> dict:
     return {"results": summarize(results), "episodes": [asdict(r) for r in results]}
+
+
+def open_loop(policy: Policy, session) -> list[dict]:
+    """Offline check on a recorded session: each annotated keyframe predicted from the frame where
+    the previous one was reached (the training setup), against the annotation."""
+    from .network.dataset import sample_frames
+
+    kfs = session.keyframes()
+    out = []
+    for frame, k in sample_frames([x.frame for x in kfs]):
+        pred, truth = policy.predict(session.observation(frame)).keyframe, kfs[k].keyframe
+        out.append({"frame": frame, "keyframe": k, "position_error_m": float(np.linalg.norm(pred.position - truth.position)),
+                    "rotation_error_deg": pred.rotation_error_deg(truth), "gripper_ok": pred.gripper_open == truth.gripper_open})
+    return out

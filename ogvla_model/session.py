@@ -189,16 +189,23 @@ class Session:
             items = d["keyframes"]
         except (json.JSONDecodeError, KeyError, TypeError) as e:
             raise SessionError(f"{path}: expected {{\"keyframes\": [...]}} ({e})") from None
-        out = []
-        for i, item in enumerate(items):
-            where = f"{path}: keyframes[{i}]"
-            if not isinstance(item, dict) or not isinstance(item.get("frame"), int):
-                raise SessionError(f"{where}: field 'frame' must be an integer")
-            try:
-                out.append(AnnotatedKeyframe(item["frame"], Keyframe.from_json(item, where), item.get("instruction")))
-            except ValueError as e:
-                raise SessionError(str(e)) from None
-        return out
+        return parse_keyframes(items, str(path))
+
+
+def parse_keyframes(items, where: str) -> list[AnnotatedKeyframe]:
+    """keyframes.json's "keyframes" list -> AnnotatedKeyframes; SessionError names the entry."""
+    if not isinstance(items, list):
+        raise SessionError(f"{where}: field 'keyframes' must be a list")
+    out = []
+    for i, item in enumerate(items):
+        w = f"{where}: keyframes[{i}]"
+        if not isinstance(item, dict) or not isinstance(item.get("frame"), int):
+            raise SessionError(f"{w}: field 'frame' must be an integer")
+        try:
+            out.append(AnnotatedKeyframe(item["frame"], Keyframe.from_json(item, w), item.get("instruction")))
+        except ValueError as e:
+            raise SessionError(str(e)) from None
+    return out
 
 
 def is_session(path: str | os.PathLike) -> bool:

@@ -124,10 +124,9 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 def _cmd_studio(args: argparse.Namespace) -> int:
     from ogvla_studio.studio.app import serve
 
-    from .policies import VALID, is_remote
+    from .policies import check_name
 
-    if args.policy not in ("oracle", "demo") and not is_remote(args.policy) and not Path(args.policy).is_dir():
-        raise ValueError(f"unknown policy {args.policy!r}; valid: {VALID}")
+    check_name(args.policy)
     return serve(args)
 
 

@@ -52,9 +52,12 @@ def build_app(policy, max_bytes: int = MAX_PUSH_BYTES, default_workspace: Worksp
             raise gr.Error(f"field 'observation': {size} bytes; the limit is {max_bytes}")
         try:
             obs = decode_observation(path.read_bytes())
+        except ValueError as e:
+            raise gr.Error(f"field 'observation': {e}") from None
+        try:
             ws = parse_workspace(workspace)
         except ValueError as e:
-            raise gr.Error(f"field 'observation': {e}" if "workspace" not in str(e) else str(e)) from None
+            raise gr.Error(str(e)) from None
         if instruction:
             obs = replace(obs, instruction=instruction)
         with lock:

@@ -60,7 +60,7 @@ def test_accepted_suggestions_match_the_expert_keyframes_and_reload_identically(
         assert k.keyframe.gripper_open == t["gripper_open"]
     # reload: the same annotation, readable by the session reader too
     again = AnnotationStore(recording)
-    assert again.current == ann or again.current.to_json() == ann.to_json()
+    assert again.current.to_json() == ann.to_json()  # keyframes compare by value only in their JSON form
     assert [k.frame for k in Session(recording).keyframes()] == ann.frames
     assert Session(recording).keyframes()[0].instruction == s.instruction
 

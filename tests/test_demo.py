@@ -2,10 +2,8 @@
 
 import json
 
-import numpy as np
-
 from conftest import REPO
-from ogvla_model.network.dataset import sample_frames
+from ogvla_model.eval import open_loop
 from ogvla_model.session import Session
 from ogvla_studio.policies import DEMO_CHECKPOINT, learned_policy
 
@@ -23,11 +21,8 @@ def test_the_demo_predicts_the_sample_within_its_reported_error():
     was reached at (as in training), decodes within the error the model card reports."""
     card = json.loads((DEMO_CHECKPOINT / "results.json").read_text())["sample"]
     s = Session(REPO / "sessions/sample-pickup")
-    policy = learned_policy("demo", workspace=s.workspace)
-    kfs = s.keyframes()
-    for (frame, k), reported in zip(sample_frames([x.frame for x in kfs]), card):
-        pred = policy.predict(s.observation(frame))
-        truth = kfs[k].keyframe
-        error = float(np.linalg.norm(pred.keyframe.position - truth.position))
-        assert reported["frame"] == frame and error <= reported["position_error_m"] + 0.002, (frame, error, reported)
-        assert pred.keyframe.gripper_open == truth.gripper_open
+    measured = open_loop(learned_policy("demo", workspace=s.workspace), s)
+    assert [m["frame"] for m in measured] == [c["frame"] for c in card] == [0] + [k.frame for k in s.keyframes()][:-1]
+    for m, reported in zip(measured, card):
+        assert m["position_error_m"] <= reported["position_error_m"] + 0.002, (m, reported)
+        assert m["position_error_m"] < 0.02 and m["gripper_ok"]

@@ -18,7 +18,7 @@ from pathlib import Path
 
 from ogvla_model import atomic
 from ogvla_model.keyframe import Keyframe
-from ogvla_model.session import AnnotatedKeyframe, SessionError
+from ogvla_model.session import AnnotatedKeyframe, SessionError, parse_keyframes
 
 FILE = "keyframes.json"
 
@@ -79,17 +79,8 @@ class Annotation:
         if not isinstance(d, dict) or not isinstance(d.get("keyframes"), list):
             raise SessionError(f"{where}: expected {{\"keyframes\": [...]}}")
         default = str(d.get("instruction") or "")
-        out = []
-        for i, item in enumerate(d["keyframes"]):
-            w = f"{where}: keyframes[{i}]"
-            if not isinstance(item, dict) or not isinstance(item.get("frame"), int):
-                raise SessionError(f"{w}: field 'frame' must be an integer")
-            try:
-                kf = Keyframe.from_json(item, w)
-            except ValueError as e:
-                raise SessionError(str(e)) from None
-            own = item.get("instruction")
-            out.append(AnnotatedKeyframe(item["frame"], kf, own if own and own != default else None))
+        # a keyframe carrying the default instruction is stored with it, but does not own it
+        out = [replace(k, instruction=None) if k.instruction == default else k for k in parse_keyframes(d["keyframes"], where)]
         rejected = d.get("rejected_suggestions", [])
         if not isinstance(rejected, list) or not all(isinstance(f, int) for f in rejected):
             raise SessionError(f"{where}: field 'rejected_suggestions' must be a list of frame numbers")

@@ -29,10 +29,6 @@ if TYPE_CHECKING:
 POLL_SECONDS = 1.0
 
 
-def wxyz(q_xyzw: np.ndarray) -> np.ndarray:
-    return np.array([q_xyzw[3], q_xyzw[0], q_xyzw[1], q_xyzw[2]])
-
-
 class AnnotatePanel:
     def __init__(self, studio: "Studio", gui: viser.GuiApi):
         self.studio = studio
@@ -335,7 +331,7 @@ class AnnotatePanel:
             self.gizmo = self.server.scene.add_transform_controls("annotate/gizmo", scale=0.15, depth_test=False)
             self.gizmo.on_update(lambda e: self.studio.guarded(
                 "move the pose", lambda: self._gizmo_released(e.client) if e.phase == "end" else self._gizmo_moved()))
-        self.gizmo.position, self.gizmo.wxyz = kf.position, wxyz(kf.quaternion)
+        self.gizmo.position, self.gizmo.wxyz = kf.position, drawing.wxyz(kf.rotation)
         self.server.scene.add_mesh_trimesh("annotate/gizmo/gripper", drawing.gripper_mesh(kf.gripper_open, (255, 210, 0)))
 
     def _gizmo_pose(self) -> tuple[np.ndarray, np.ndarray]:

@@ -41,9 +41,12 @@ MAX_POINTS = 300_000
 VIEW_RESOLUTION = 224
 
 
-def wxyz(R: np.ndarray) -> np.ndarray:
-    q = Rotation.from_matrix(R).as_quat()
-    return np.array([q[3], q[0], q[1], q[2]])
+def inside(root: Path, name: str, what: str) -> Path:
+    """`name` typed in a browser, resolved; it must lie inside `root` (and not be the root)."""
+    path = (root / name).resolve()
+    if not path.is_relative_to(root) or path == root:
+        raise ValueError(f"{name!r} is not a {what} inside {root}")
+    return path
 
 
 class Studio:
@@ -171,12 +174,9 @@ class Studio:
     # --- sources -----------------------------------------------------------------------
     def open_session_by_name(self, name: str) -> None:
         """A session chosen in the browser: a name that must resolve inside the sessions root."""
-        if self.session is not None and self.session.root.resolve() == (self.root / name).resolve():
-            return
-        path = (self.root / name).resolve()
-        if not path.is_relative_to(self.root) or path == self.root:
-            raise ValueError(f"{name!r} is not a session inside {self.root}")
-        self.load_session(path)
+        path = inside(self.root, name, "session")
+        if self.session is None or self.session.root.resolve() != path:
+            self.load_session(path)
 
     def load_session(self, path: str | Path) -> None:
         path = Path(path).resolve()
@@ -249,7 +249,7 @@ class Studio:
             fov = 2 * np.arctan2(h / 2, f.K[1, 1])
             self.server.scene.add_camera_frustum(
                 f"world/cameras/{f.name}", fov=fov, aspect=w / h, scale=0.08, image=f.rgb, format="jpeg",
-                wxyz=wxyz(f.T_world_cam[:3, :3]), position=f.T_world_cam[:3, 3], visible=bool(self.gui_show_cams.value))
+                wxyz=drawing.wxyz(Rotation.from_matrix(f.T_world_cam[:3, :3])), position=f.T_world_cam[:3, 3], visible=bool(self.gui_show_cams.value))
 
     def _draw_workspace(self) -> None:
         ws = self.workspace
@@ -262,7 +262,7 @@ class Studio:
             T = cam.T_world_cam
             self.server.scene.add_camera_frustum(
                 f"world/views/{cam.name}", fov=0.3, aspect=1.0, scale=0.06, color=(255, 120, 0),
-                wxyz=wxyz(T[:3, :3]), position=T[:3, 3])
+                wxyz=drawing.wxyz(Rotation.from_matrix(T[:3, :3])), position=T[:3, 3])
             self.server.scene.add_label(f"world/views/{cam.name}/label", cam.name)
 
     def _draw_truth(self) -> None:
@@ -272,7 +272,7 @@ class Studio:
 
     def _draw_gripper(self, name: str, kf: Keyframe, colour) -> list:
         mesh = self.server.scene.add_mesh_trimesh(name, drawing.gripper_mesh(kf.gripper_open, colour),
-                                                  wxyz=wxyz(kf.rotation.as_matrix()), position=kf.position)
+                                                  wxyz=drawing.wxyz(kf.rotation), position=kf.position)
         self.server.scene.add_frame(f"{name}/axes", axes_length=0.05, axes_radius=0.002)
         return [mesh]  # removing the mesh removes its axes too
 
@@ -317,9 +317,7 @@ class Studio:
             if not name:
                 raise ValueError("type the checkpoint folder first")
             if name != self.cli_checkpoint:  # typed in a browser: it must stay inside the checkpoints root
-                path = (self.checkpoints_root / name).resolve()
-                if not path.is_relative_to(self.checkpoints_root) or path == self.checkpoints_root:
-                    raise ValueError(f"{name!r} is not a checkpoint inside {self.checkpoints_root}")
+                path = inside(self.checkpoints_root, name, "checkpoint")
                 if not path.is_dir():
                     raise ValueError(f"{name!r} is not a checkpoint folder inside {self.checkpoints_root}")
                 name = str(path)

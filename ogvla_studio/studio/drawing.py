@@ -9,6 +9,12 @@ import trimesh
 
 from ogvla_model.cloud import Workspace
 
+def wxyz(rotation) -> np.ndarray:
+    """A scipy Rotation as viser's (w, x, y, z) quaternion."""
+    x, y, z, w = rotation.as_quat()
+    return np.array([w, x, y, z])
+
+
 REPROJECTION_COLOUR = (0, 140, 255)  # the paper's blue dot
 PEAK_COLOUR = (255, 255, 255)
 ROTATION_PEAK_COLOUR = (255, 0, 255)
